@@ -1,0 +1,44 @@
+# Every target that needs the package installs it first (a fresh clone needs nothing else).
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+LAKE ?= lake
+DATA_DIR ?= data/raw
+DATASET ?=
+TECHNIQUES ?=
+export VPR_LAKE := $(LAKE)
+
+.PHONY: install test test-all lint ingest report bench contract clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+
+lint: $(STAMP)
+	$(BIN)/ruff check vpr_analytics tests bench
+	$(BIN)/mypy vpr_analytics
+
+ingest: $(STAMP)
+	@test -n "$(DATASET)" || (echo "Error: set DATASET=NAME, e.g. make ingest DATASET=gardens" >&2; exit 2)
+	$(BIN)/vpr --lake $(LAKE) ingest images --dataset $(DATASET) --data-dir $(DATA_DIR) $(if $(TECHNIQUES),--techniques $(TECHNIQUES),)
+
+report: $(STAMP)
+	@test -n "$(DATASET)" || (echo "Error: set DATASET=NAME, e.g. make report DATASET=gardens" >&2; exit 2)
+	$(BIN)/vpr --lake $(LAKE) pipeline --dataset $(DATASET) --data-dir $(DATA_DIR) --out reports/$(DATASET).html
+
+bench: $(STAMP)
+	$(BIN)/python -m bench
+
+contract: $(STAMP)
+	../shared/contract/check
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

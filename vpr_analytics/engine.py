@@ -1,0 +1,111 @@
+"""Engine: the one place that runs SQL, over views named after the lake's tables."""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import duckdb
+import polars as pl
+import pyarrow as pa
+
+from . import sqlfiles
+from .errors import VprError
+from .schema import TableSchema, all_schemas
+
+log = logging.getLogger("vpr_analytics.sql")
+
+
+class SqlError(VprError):
+    """A query failed; carries the statistic's name and the SQL text that failed."""
+
+    def __init__(self, what: str, message: str, sql: str):
+        super().__init__(f"{what} failed: {message}")
+        self.sql = sql
+
+
+def _quote_path(path: Path) -> str:
+    return "'" + str(path).replace("'", "''") + "'"
+
+
+def view_sql(table: TableSchema, root: Path) -> str:
+    """A SELECT over the table's Parquet files under `root`, or an empty typed SELECT."""
+    folder = root / table.name
+    cols = ", ".join(f'CAST("{c.name}" AS {c.duckdb_type}) AS "{c.name}"' for c in table.columns)
+    if folder.is_dir() and next(folder.rglob("*.parquet"), None) is not None:
+        glob = folder / ("*/" * len(table.partition_by) + "*.parquet")
+        hive_types = ", ".join(f"'{p}': VARCHAR" for p in table.partition_by)
+        hive = f", hive_partitioning = true, hive_types = {{{hive_types}}}" if table.partition_by else ""
+        return f"SELECT {cols} FROM read_parquet({_quote_path(glob)}{hive})"
+    nulls = ", ".join(f'CAST(NULL AS {c.duckdb_type}) AS "{c.name}"' for c in table.columns)
+    return f"SELECT {nulls} FROM (SELECT 1) AS empty_table WHERE false"
+
+
+class Engine:
+    """Runs the named statistics of sql/ and ad hoc SQL against a lake.
+
+    `engine.sql("metrics/pr_curve", dataset="spedtest")` returns a polars DataFrame;
+    `engine.query("select ...")` runs ad hoc SQL. Values are always bound parameters.
+    """
+
+    def __init__(self, root: Path | str, *, threads: int | None = None):
+        self.root = Path(root).resolve()
+        self.con = duckdb.connect(":memory:")
+        if threads:
+            self.con.execute(f"SET threads = {int(threads)}")
+        self.refresh()
+
+    def refresh(self) -> None:
+        """(Re)create one view per declared table, so new files become visible."""
+        for table in all_schemas().values():
+            self.con.execute(f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, self.root)}')
+
+    def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
+        """Expose an in-memory table to SQL under `name` (replacing any previous one)."""
+        arrow = data.to_arrow() if isinstance(data, pl.DataFrame) else data
+        self.con.unregister(name) if name in self._registered() else None
+        self.con.register(name, arrow)
+
+    def _registered(self) -> set[str]:
+        rows = self.con.execute("SELECT view_name FROM duckdb_views() WHERE temporary").fetchall()
+        return {r[0] for r in rows}
+
+    def _run(self, what: str, text: str, params: dict[str, Any] | None) -> pa.Table:
+        start = time.perf_counter()
+        try:
+            result = self.con.sql(text, params=params or None).to_arrow_table()
+        except duckdb.Error as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise SqlError(what, first, text) from exc
+        log.debug("%s: %d rows in %.3fs\n%s", what, result.num_rows, time.perf_counter() - start, text)
+        return result
+
+    def arrow(self, name: str, **params: Any) -> pa.Table:
+        """Run the statistic `name` (a file under sql/) with its declared parameters."""
+        stat = sqlfiles.load(name)
+        stat.check_params(params)
+        return self._run(f"SQL statistic {name}", stat.text, params)
+
+    def sql(self, name: str, **params: Any) -> pl.DataFrame:
+        return _to_polars(self.arrow(name, **params))
+
+    def query(self, text: str, params: dict[str, Any] | None = None) -> pl.DataFrame:
+        """Run ad hoc SQL (the user's, or a composed query) and return a DataFrame."""
+        return _to_polars(self._run("query", text, params))
+
+    def close(self) -> None:
+        self.con.close()
+
+    def __enter__(self) -> Engine:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _to_polars(table: pa.Table) -> pl.DataFrame:
+    frame = pl.from_arrow(table)
+    assert isinstance(frame, pl.DataFrame)
+    return frame

@@ -1,0 +1,190 @@
+"""Writing one dataset's GT and technique similarity matrices into the lake, atomically.
+
+Every ingest front end (VPR-Bench trees, matrix files, descriptors, images) ends here.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from ..engine import Engine
+from ..errors import VprError
+from ..lake import Lake, tables_with_dataset
+from ..schema import schema
+from ..slug import slugify
+from .ground_truth import GroundTruth
+
+CORE_TABLES = ("datasets", "ground_truth", "techniques", "scores", "outcomes")
+
+
+@dataclass
+class TechniqueMatrix:
+    """One technique's Q x R similarity matrix (larger is more similar) and its provenance."""
+
+    technique: str
+    similarity: np.ndarray
+    source: str
+    descriptor: str
+    encode_seconds: float | None = None
+    match_seconds: float | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class IngestReport:
+    dataset: str
+    n_queries: int
+    n_refs: int
+    techniques: list[str]
+    rows: dict[str, int]
+    notes: list[str]
+
+
+def check_matrix(m: TechniqueMatrix, gt: GroundTruth) -> np.ndarray:
+    """The matrix as float32 after shape and finiteness checks against the GT."""
+    sim = np.asarray(m.similarity)
+    where = f"{m.source} (technique {m.technique})"
+    if sim.ndim != 2:
+        raise VprError(f"{where}: similarity must be a 2-D Q x R matrix, got shape {sim.shape}")
+    if sim.shape != (gt.n_queries, gt.n_refs):
+        raise VprError(
+            f"{where}: matrix is {sim.shape[0]} x {sim.shape[1]} but the ground truth has "
+            f"{gt.n_queries} queries and {gt.n_refs} references"
+        )
+    if not np.issubdtype(sim.dtype, np.number) or np.issubdtype(sim.dtype, np.complexfloating):
+        raise VprError(f"{where}: similarity must be real numbers, got dtype {sim.dtype}")
+    sim32 = sim.astype(np.float32, copy=False)
+    finite = np.isfinite(sim32)
+    if not finite.all():
+        q, r = np.argwhere(~finite)[0]
+        raise VprError(f"{where}: {int((~finite).sum())} NaN or infinite score(s), first at query {q}, ref {r} ({sim32[q, r]})")
+    return sim32
+
+
+def scores_table(dataset: str, technique: str, sim: np.ndarray) -> pa.Table:
+    q, r = sim.shape
+    n = q * r
+    # partition columns are given to Transaction.write separately, never repeated per row
+    del dataset, technique
+    return pa.table({
+        "query_id": pa.array(np.repeat(np.arange(q, dtype=np.int32), r)),
+        "ref_id": pa.array(np.tile(np.arange(r, dtype=np.int32), q)),
+        "similarity": pa.array(sim.reshape(-1)),
+    })
+
+
+def _technique_row(dataset: str, m: TechniqueMatrix) -> dict[str, Any]:
+    return {
+        "dataset": dataset,
+        "technique": m.technique,
+        "source": m.source,
+        "descriptor": m.descriptor,
+        "encode_seconds": m.encode_seconds,
+        "match_seconds": m.match_seconds,
+        "params": json.dumps(m.params, sort_keys=True, default=str),
+    }
+
+
+def existing_ground_truth(lake: Lake, dataset: str) -> GroundTruth | None:
+    if not lake.has_partition("datasets", dataset=dataset):
+        return None
+    with Engine(lake.root) as eng:
+        meta = eng.query("SELECT n_queries, n_refs FROM datasets WHERE dataset = $d", {"d": dataset})
+        pairs = eng.query("SELECT query_id, ref_id FROM ground_truth WHERE dataset = $d", {"d": dataset})
+    if meta.height != 1:
+        return None
+    return GroundTruth.from_pairs(pairs["query_id"].to_numpy(), pairs["ref_id"].to_numpy(),
+                                  int(meta["n_queries"][0]), int(meta["n_refs"][0]), kind="lake", source=str(lake.root))
+
+
+def ingest(
+    lake: Lake,
+    dataset: str,
+    gt: GroundTruth,
+    techniques: list[TechniqueMatrix],
+    *,
+    source: str,
+    replace_dataset: bool = True,
+    wait: bool = True,
+    notes: list[str] | None = None,
+) -> IngestReport:
+    """Write `gt` and every technique's matrix as dataset `dataset`, all or nothing.
+
+    With `replace_dataset`, everything the lake held for the dataset (results included)
+    is replaced. Otherwise the techniques are added to (or replace their namesakes in) an
+    existing dataset, whose GT must be identical; results of that dataset are dropped,
+    since they were computed without the new techniques.
+    """
+    dataset = slugify(dataset, "dataset")
+    notes = list(notes or [])
+    if not techniques:
+        raise VprError(f"nothing to ingest into dataset {dataset}: no technique given")
+    ids = [slugify(m.technique, "technique") for m in techniques]
+    dup = sorted({t for t in ids if ids.count(t) > 1})
+    if dup:
+        raise VprError(f"technique id(s) {dup} given more than once for dataset {dataset}")
+    for m, tid in zip(techniques, ids, strict=True):
+        m.technique = tid
+    matrices = [check_matrix(m, gt) for m in techniques]
+
+    if not replace_dataset:
+        old = existing_ground_truth(lake, dataset)
+        if old is not None and not old.same_pairs(gt):
+            raise VprError(
+                f"dataset {dataset} is already in the lake with a different ground truth "
+                f"({old.n_queries} x {old.n_refs}); re-ingest the whole dataset to replace it"
+            )
+        replace_dataset = old is None
+
+    with lake.transaction(wait=wait) as tx:
+        if replace_dataset:
+            for table in tables_with_dataset():
+                tx.replace(table, dataset=dataset)
+        else:
+            for table in tables_with_dataset():
+                if schema(table).kind == "result":
+                    tx.replace(table, dataset=dataset)
+            for table in ("datasets", "ground_truth"):
+                tx.replace(table, dataset=dataset)
+        tx.write("datasets", pa.Table.from_pylist([{
+            "dataset": dataset, "n_queries": gt.n_queries, "n_refs": gt.n_refs, "source": source,
+            "gt_kind": gt.kind, "ingested_at": datetime.now(UTC),
+        }]), origin=source)
+        tx.write("ground_truth", gt.to_arrow(dataset), origin=gt.source)
+        tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m) for m in techniques]), origin=source)
+        for m, sim in zip(techniques, matrices, strict=True):
+            tx.write("scores", scores_table(dataset, m.technique, sim), origin=m.source,
+                     partition={"dataset": dataset, "technique": m.technique})
+        with Engine(tx.staging) as eng:
+            outcomes = eng.arrow("outcomes/outcomes", dataset=dataset)
+        tx.write("outcomes", outcomes, origin="outcomes/outcomes")
+        rows = dict(tx.rows)
+    write_duckdb_file(lake)
+    return IngestReport(dataset, gt.n_queries, gt.n_refs, ids, rows, notes)
+
+
+def write_duckdb_file(lake: Lake) -> None:
+    """Refresh `<lake>/lake.duckdb`, whose views let the DuckDB CLI read the lake directly."""
+    import duckdb
+
+    from ..engine import view_sql
+    from ..schema import all_schemas
+
+    path = lake.root / "lake.duckdb"
+    tmp = lake.root / f".lake.duckdb.{id(lake)}.tmp"
+    try:
+        con = duckdb.connect(str(tmp))
+        for table in all_schemas().values():
+            con.execute(f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, lake.root.resolve())}')
+        con.close()
+        tmp.replace(path)
+    except (OSError, duckdb.Error) as exc:  # a user's open DuckDB session must not fail an ingest
+        print(f"warning: could not refresh {path}: {exc}", file=sys.stderr)
+        tmp.unlink(missing_ok=True)

@@ -1,0 +1,20 @@
+"""Dataset and technique ids: slugs of the names users give."""
+
+import re
+
+from .errors import VprError
+
+_NOT_ALLOWED = re.compile(r"[^a-z0-9_-]")
+
+
+def slugify(name: str, what: str = "name") -> str:
+    """Lowercase `name` and replace every character outside a-z, 0-9, `_`, `-` by `_`.
+
+    `SPEDTEST` -> `spedtest`, `AlexNet_VPR` -> `alexnet_vpr`, `ap-gem-r101` stays. Names that
+    slug to nothing or to a run of dots/underscores only are refused, so an id can never
+    name a parent folder.
+    """
+    slug = _NOT_ALLOWED.sub("_", str(name).strip().lower())
+    if not slug or not re.search(r"[a-z0-9]", slug):
+        raise VprError(f"{what} {name!r} has no letters or digits to make an id from")
+    return slug

@@ -1,0 +1,89 @@
+"""Loading the named `.sql` files under sql/: header, declared parameters, checks.
+
+A file starts with a header of `--` comment lines:
+
+    -- name: metrics/pr_curve
+    -- description: precision/recall points, one per distinct threshold (SPEC 1)
+    -- param: dataset      the dataset id
+    -- param: recall_base  'all' (default convention) or 'queries'
+
+The body refers to parameters as `$name` (bound by the driver, never spliced into the
+text) and to tables by their logical names from data_schema/. The loader refuses a body
+that uses an undeclared parameter or declares one it never uses.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+from .errors import VprError
+from .paths import SQL_DIR
+
+_PARAM_USE = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
+_STRING_OR_COMMENT = re.compile(r"'(?:[^']|'')*'|--[^\n]*")
+
+
+@dataclass(frozen=True)
+class SqlFile:
+    name: str
+    description: str
+    params: dict[str, str]
+    text: str
+    path: Path
+
+    def check_params(self, given: dict[str, object]) -> None:
+        missing = sorted(set(self.params) - set(given))
+        extra = sorted(set(given) - set(self.params))
+        if missing or extra:
+            raise VprError(
+                f"SQL statistic {self.name}: parameters missing {missing}, not declared {extra}"
+            )
+
+
+def parse_sql_file(path: Path, name: str) -> SqlFile:
+    header: dict[str, str] = {}
+    params: dict[str, str] = {}
+    body_lines = []
+    in_header = True
+    for line in path.read_text().splitlines():
+        stripped = line.strip()
+        if in_header and stripped.startswith("--"):
+            content = stripped[2:].strip()
+            key, _, value = content.partition(":")
+            key = key.strip()
+            if key == "param":
+                pname, _, doc = value.strip().partition(" ")
+                params[pname] = doc.strip()
+            elif key in ("name", "description") and value:
+                header[key] = (header.get(key, "") + " " + value.strip()).strip()
+            continue
+        if stripped:
+            in_header = False
+        body_lines.append(line)
+    text = "\n".join(body_lines).strip()
+    if header.get("name") != name:
+        raise VprError(f"{path}: header says name {header.get('name')!r}, expected {name!r}")
+    if not text:
+        raise VprError(f"{path}: no SQL after the header")
+    used = set(_PARAM_USE.findall(_STRING_OR_COMMENT.sub("", text)))
+    undeclared = sorted(used - set(params))
+    unused = sorted(set(params) - used)
+    if undeclared or unused:
+        raise VprError(f"{path}: parameters used but not declared {undeclared}, declared but unused {unused}")
+    return SqlFile(name=name, description=header.get("description", ""), params=params, text=text, path=path)
+
+
+@cache
+def load(name: str, sql_dir: Path = SQL_DIR) -> SqlFile:
+    """The statistic `family/statistic`, read from sql/family/statistic.sql."""
+    path = sql_dir / f"{name}.sql"
+    if not path.is_file():
+        raise VprError(f"no SQL statistic {name!r} (looked for {path})")
+    return parse_sql_file(path, name)
+
+
+def available(sql_dir: Path = SQL_DIR) -> list[str]:
+    return sorted(str(p.relative_to(sql_dir).with_suffix("")) for p in sql_dir.rglob("*.sql"))
