@@ -13,7 +13,9 @@ import pyarrow as pa
 
 from . import sqlfiles
 from .errors import VprError
-from .schema import TableSchema, all_schemas
+from .lake import MANIFEST, Manifest
+from .schema import all_schemas
+from .views import view_sql
 
 log = logging.getLogger("vpr_analytics.sql")
 
@@ -24,23 +26,6 @@ class SqlError(VprError):
     def __init__(self, what: str, message: str, sql: str):
         super().__init__(f"{what} failed: {message}")
         self.sql = sql
-
-
-def _quote_path(path: Path) -> str:
-    return "'" + str(path).replace("'", "''") + "'"
-
-
-def view_sql(table: TableSchema, root: Path) -> str:
-    """A SELECT over the table's Parquet files under `root`, or an empty typed SELECT."""
-    folder = root / table.name
-    cols = ", ".join(f'CAST("{c.name}" AS {c.duckdb_type}) AS "{c.name}"' for c in table.columns)
-    if folder.is_dir() and next(folder.rglob("*.parquet"), None) is not None:
-        glob = folder / ("*/" * len(table.partition_by) + "*.parquet")
-        hive_types = ", ".join(f"'{p}': VARCHAR" for p in table.partition_by)
-        hive = f", hive_partitioning = true, hive_types = {{{hive_types}}}" if table.partition_by else ""
-        return f"SELECT {cols} FROM read_parquet({_quote_path(glob)}{hive})"
-    nulls = ", ".join(f'CAST(NULL AS {c.duckdb_type}) AS "{c.name}"' for c in table.columns)
-    return f"SELECT {nulls} FROM (SELECT 1) AS empty_table WHERE false"
 
 
 class Engine:
@@ -58,9 +43,10 @@ class Engine:
         self.refresh()
 
     def refresh(self) -> None:
-        """(Re)create one view per declared table, so new files become visible."""
+        """(Re)create one view per declared table over the lake's current snapshot."""
+        manifest = Manifest.read(self.root) if (self.root / MANIFEST).exists() else None
         for table in all_schemas().values():
-            self.con.execute(f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, self.root)}')
+            self.con.execute(f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, self.root, manifest)}')
 
     def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
         """Expose an in-memory table to SQL under `name` (replacing any previous one)."""

@@ -1,16 +1,22 @@
-"""The lake: Hive-partitioned Parquet tables under one folder, written atomically.
+"""The lake: Hive-partitioned Parquet tables under one folder, with snapshot reads.
 
-Layout: `<root>/<table>/<col>=<value>/.../part-0.parquet`, partition columns in the path
-only. A `Transaction` builds every new partition in `<root>/.staging/<id>/` (same layout),
-checks each table against data_schema/, and only then swaps partitions into place while
-holding the lake's lock. Until `commit()` nothing under the table folders changes; an
-exception before it leaves the lake exactly as it was.
+Layout: `<root>/<table>/<col>=<value>/.../part-<txn>-<n>.parquet`, partition columns in
+the path only. Which files make up the lake is recorded in `<root>/_manifest.json`
+(files, row counts, content hashes). A `Transaction` holds the lake's lock, builds every
+new file in `<root>/.staging/<txn>/`, checks each table against data_schema/, moves the
+files into their partition folders under fresh names and then replaces the manifest with
+one `os.replace`: that is the commit point. Readers take the manifest they find when they
+open the lake, so they see the old lake or the new one, never a mix; files dropped from the
+manifest are deleted only after a grace period, so a reader that opened the old manifest
+can finish. A writer killed at any point leaves the previous manifest in force; its
+leftovers are ignored by readers and removed by `repair()`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import json
 import os
 import shutil
@@ -18,6 +24,7 @@ import sys
 import time
 import uuid
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import polars as pl
@@ -26,11 +33,13 @@ import pyarrow.parquet as pq
 
 from .errors import VprError
 from .schema import TableSchema, all_schemas, schema
+from .views import write_duckdb_file
 
 STAGING = ".staging"
-TRASH = ".trash"
 LOCK = ".lock"
+MANIFEST = "_manifest.json"
 DEFAULT_LAKE = "lake"
+RETIRED_GRACE_SECONDS = 300.0
 
 
 def default_root() -> Path:
@@ -47,12 +56,61 @@ def partition_path(table: TableSchema, values: dict[str, str]) -> Path:
         if col not in values:
             break
         value = str(values[col])
-        if not value or "/" in value or value in (".", "..") or "=" in value:
+        if not value or "/" in value or "\\" in value or value in (".", "..") or "=" in value or "\0" in value:
             raise VprError(f"{col} {value!r} cannot be a partition name")
         parts.append(f"{col}={value}")
     if len(parts) != len(values):
         raise VprError(f"table {table.name}: partition values must be a prefix of {table.partition_by}")
     return Path(table.name, *parts)
+
+
+@dataclass
+class Manifest:
+    """The committed state of the lake: every live file with its row count and hash."""
+
+    version: int = 0
+    files: dict[str, dict] = field(default_factory=dict)
+    retired: dict[str, float] = field(default_factory=dict)
+    committed_at: str = ""
+
+    @classmethod
+    def read(cls, root: Path) -> Manifest:
+        path = root / MANIFEST
+        try:
+            raw = json.loads(path.read_text())
+        except FileNotFoundError:
+            return cls()
+        except (OSError, ValueError) as exc:
+            raise VprError(f"{path}: the lake's manifest is unreadable ({exc}); run `vpr lake check`") from None
+        return cls(raw.get("version", 0), raw.get("files", {}), raw.get("retired", {}), raw.get("committed_at", ""))
+
+    def write(self, root: Path) -> None:
+        tmp = root / f".{MANIFEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
+        body = {"format": 1, "version": self.version, "committed_at": self.committed_at,
+                "files": self.files, "retired": self.retired}
+        with open(tmp, "w") as fh:
+            json.dump(body, fh, indent=1, sort_keys=True)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, root / MANIFEST)  # the commit point
+        _fsync_dir(root)
+
+    def table_files(self, table: str) -> list[str]:
+        prefix = table + "/"
+        return sorted(f for f in self.files if f.startswith(prefix))
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _under(file: str, prefix: Path) -> bool:
+    return Path(file).parent == prefix or prefix in Path(file).parents
 
 
 class Lake:
@@ -62,16 +120,24 @@ class Lake:
     def exists(self) -> bool:
         return self.root.is_dir()
 
+    def manifest(self) -> Manifest:
+        return Manifest.read(self.root)
+
     def has_partition(self, table: str, **values: str) -> bool:
-        return (self.root / partition_path(schema(table), values)).is_dir()
+        prefix = partition_path(schema(table), values)
+        return any(_under(f, prefix) for f in self.manifest().table_files(table))
 
     def partition_values(self, table: str, column: str, **within: str) -> list[str]:
-        """Values of partition column `column` present on disk (e.g. datasets of `scores`)."""
-        folder = self.root / partition_path(schema(table), within)
-        if not folder.is_dir():
-            return []
-        prefix = f"{column}="
-        return sorted(p.name[len(prefix):] for p in folder.iterdir() if p.is_dir() and p.name.startswith(prefix))
+        """Values of partition column `column` in the committed lake (e.g. datasets of `scores`)."""
+        spec = schema(table)
+        prefix = partition_path(spec, within)
+        depth = len(prefix.parts)
+        values = set()
+        for f in self.manifest().table_files(table):
+            parts = Path(f).parts
+            if Path(*parts[:depth]) == prefix and len(parts) > depth + 1 and parts[depth].startswith(f"{column}="):
+                values.add(parts[depth][len(column) + 1:])
+        return sorted(values)
 
     @contextlib.contextmanager
     def lock(self, *, wait: bool = True) -> Iterator[None]:
@@ -82,7 +148,7 @@ class Lake:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 if not wait:
-                    raise VprError(f"lake {self.root} is locked by another writer (pass no --no-wait to wait)") from None
+                    raise VprError(f"lake {self.root} is locked by another writer (run again without --no-wait to wait)") from None
                 print(f"waiting for another writer to finish with lake {self.root} ...", file=sys.stderr)
                 fcntl.flock(fh, fcntl.LOCK_EX)
             try:
@@ -94,8 +160,52 @@ class Lake:
         return Transaction(self, wait=wait)
 
     def leftovers(self) -> list[Path]:
-        """Staging and trash folders left by writers that died."""
-        return [p for d in (STAGING, TRASH) if (self.root / d).is_dir() for p in (self.root / d).iterdir()]
+        """Files and folders no committed manifest refers to: dead writers' staging and files."""
+        live = set(self.manifest().files) | set(self.manifest().retired)
+        out = [p for p in (self.root / STAGING).iterdir()] if (self.root / STAGING).is_dir() else []
+        out += [p for p in self.root.glob(f".{MANIFEST}.*")]
+        for table in all_schemas():
+            folder = self.root / table
+            if folder.is_dir():
+                out += [p for p in folder.rglob("*.parquet") if str(p.relative_to(self.root)) not in live]
+        return sorted(out)
+
+    def collect_garbage(self, *, grace: float = RETIRED_GRACE_SECONDS) -> list[str]:
+        """Delete retired files older than `grace` seconds (call with the lock held)."""
+        manifest = self.manifest()
+        now = time.time()
+        gone = [f for f, t in manifest.retired.items() if now - t >= grace]
+        if not gone:
+            return []
+        for f in gone:
+            (self.root / f).unlink(missing_ok=True)
+            _remove_empty_parents(self.root / f, self.root)
+            del manifest.retired[f]
+        manifest.write(self.root)
+        return gone
+
+    def repair(self) -> list[Path]:
+        """Remove every leftover of dead writers and every retired file; return what went."""
+        with self.lock():
+            removed = self.leftovers()
+            for p in removed:
+                if p.is_dir():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink(missing_ok=True)
+                    _remove_empty_parents(p, self.root)
+            removed += [self.root / f for f in self.collect_garbage(grace=0.0)]
+        return removed
+
+
+def _remove_empty_parents(path: Path, root: Path) -> None:
+    parent = path.parent
+    while parent != root and root in parent.parents:
+        try:
+            parent.rmdir()
+        except OSError:
+            return
+        parent = parent.parent
 
 
 class Transaction:
@@ -111,11 +221,18 @@ class Transaction:
         self.id = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         self.staging = lake.root / STAGING / self.id
         self._replace: set[Path] = set()
-        self._written: set[Path] = set()
+        self._staged: dict[str, dict] = {}  # relative file path -> rows, sha256
         self.rows: dict[str, int] = {}
+        self._lock: contextlib.AbstractContextManager[None] | None = None
 
     def __enter__(self) -> Transaction:
-        self.staging.mkdir(parents=True, exist_ok=False)
+        self._lock = self.lake.lock(wait=self.wait)
+        self._lock.__enter__()
+        try:
+            self.staging.mkdir(parents=True, exist_ok=False)
+        except BaseException:
+            self._lock.__exit__(None, None, None)
+            raise
         return self
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
@@ -126,6 +243,8 @@ class Transaction:
             shutil.rmtree(self.staging, ignore_errors=True)
             with contextlib.suppress(OSError):
                 (self.lake.root / STAGING).rmdir()
+            assert self._lock is not None
+            self._lock.__exit__(None, None, None)
 
     def replace(self, table: str, **values: str) -> None:
         """On commit, remove the partition `values` of `table` (whatever is staged for it)."""
@@ -167,41 +286,41 @@ class Transaction:
     def _write_file(self, spec: TableSchema, rel: Path, arrow: pa.Table) -> None:
         folder = self.staging / rel
         folder.mkdir(parents=True, exist_ok=True)
-        n = len(list(folder.glob("part-*.parquet")))
+        name = f"part-{self.id}-{len(self._staged)}.parquet"
         file_cols = [c.name for c in spec.file_columns]
         pq.write_table(arrow.select(file_cols).cast(spec.arrow_schema(with_partitions=False)),
-                       folder / f"part-{n}.parquet", row_group_size=1 << 20)
-        self._written.add(rel)
+                       folder / name, row_group_size=1 << 20)
+        self._staged[str(rel / name)] = {"rows": arrow.num_rows, "sha256": file_sha256(folder / name)}
         self.rows[spec.name] = self.rows.get(spec.name, 0) + arrow.num_rows
 
     def commit(self) -> None:
-        """Swap every replaced or written partition into place under the lake's lock."""
-        targets = sorted(self._replace | self._written)
-        with self.lake.lock(wait=self.wait):
-            trash = self.lake.root / TRASH / self.id
-            moves = self._staged_tops()
-            journal = {"id": self.id, "remove": [str(p) for p in targets], "move_in": [str(p) for p in moves]}
-            (self.staging / "_journal.json").write_text(json.dumps(journal))
-            for rel in targets:
-                live = self.lake.root / rel
-                if live.exists():
-                    (trash / rel).parent.mkdir(parents=True, exist_ok=True)
-                    os.replace(live, trash / rel)
-            for rel in moves:
-                live = self.lake.root / rel
-                live.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(self.staging / rel, live)
-            shutil.rmtree(trash, ignore_errors=True)
-            with contextlib.suppress(OSError):
-                (self.lake.root / TRASH).rmdir()
+        """Move the staged files into place, then switch the manifest (the commit point)."""
+        root = self.lake.root
+        old = self.lake.manifest()
+        written_parts = {Path(f).parent for f in self._staged}
+        dropped = [f for f in old.files if any(_under(f, p) for p in self._replace | written_parts)]
+        for rel in self._staged:
+            (root / rel).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(self.staging / rel, root / rel)
+        _fsync_dir(root)
+        now = time.time()
+        new = Manifest(
+            version=old.version + 1,
+            files={**{f: v for f, v in old.files.items() if f not in dropped}, **self._staged},
+            retired={**old.retired, **dict.fromkeys(dropped, now)},
+            committed_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(now)),
+        )
+        new.write(root)
+        write_duckdb_file(root, new)
+        self.lake.collect_garbage()
 
-    def _staged_tops(self) -> list[Path]:
-        """The staged folders to move in: a replaced prefix as a whole, else each written partition."""
-        tops: set[Path] = set()
-        for w in self._written:
-            covering = [r for r in self._replace if r == w or r in w.parents]
-            tops.add(min(covering, key=lambda p: len(p.parts)) if covering else w)
-        return sorted(t for t in tops if (self.staging / t).exists())
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def tables_with_dataset() -> list[str]:

@@ -6,7 +6,6 @@ Every ingest front end (VPR-Bench trees, matrix files, descriptors, images) ends
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
@@ -68,11 +67,9 @@ def check_matrix(m: TechniqueMatrix, gt: GroundTruth) -> np.ndarray:
     return sim32
 
 
-def scores_table(dataset: str, technique: str, sim: np.ndarray) -> pa.Table:
+def scores_table(sim: np.ndarray) -> pa.Table:
+    """The file columns of `scores` for one matrix (partition columns are passed separately)."""
     q, r = sim.shape
-    n = q * r
-    # partition columns are given to Transaction.write separately, never repeated per row
-    del dataset, technique
     return pa.table({
         "query_id": pa.array(np.repeat(np.arange(q, dtype=np.int32), r)),
         "ref_id": pa.array(np.tile(np.arange(r, dtype=np.int32), q)),
@@ -134,16 +131,15 @@ def ingest(
         m.technique = tid
     matrices = [check_matrix(m, gt) for m in techniques]
 
-    if not replace_dataset:
-        old = existing_ground_truth(lake, dataset)
-        if old is not None and not old.same_pairs(gt):
-            raise VprError(
-                f"dataset {dataset} is already in the lake with a different ground truth "
-                f"({old.n_queries} x {old.n_refs}); re-ingest the whole dataset to replace it"
-            )
-        replace_dataset = old is None
-
     with lake.transaction(wait=wait) as tx:
+        if not replace_dataset:
+            old = existing_ground_truth(lake, dataset)
+            if old is not None and not old.same_pairs(gt):
+                raise VprError(
+                    f"dataset {dataset} is already in the lake with a different ground truth "
+                    f"({old.n_queries} x {old.n_refs}); re-ingest the whole dataset to replace it"
+                )
+            replace_dataset = old is None
         if replace_dataset:
             for table in tables_with_dataset():
                 tx.replace(table, dataset=dataset)
@@ -160,31 +156,10 @@ def ingest(
         tx.write("ground_truth", gt.to_arrow(dataset), origin=gt.source)
         tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m) for m in techniques]), origin=source)
         for m, sim in zip(techniques, matrices, strict=True):
-            tx.write("scores", scores_table(dataset, m.technique, sim), origin=m.source,
+            tx.write("scores", scores_table(sim), origin=m.source,
                      partition={"dataset": dataset, "technique": m.technique})
         with Engine(tx.staging) as eng:
             outcomes = eng.arrow("outcomes/outcomes", dataset=dataset)
         tx.write("outcomes", outcomes, origin="outcomes/outcomes")
         rows = dict(tx.rows)
-    write_duckdb_file(lake)
     return IngestReport(dataset, gt.n_queries, gt.n_refs, ids, rows, notes)
-
-
-def write_duckdb_file(lake: Lake) -> None:
-    """Refresh `<lake>/lake.duckdb`, whose views let the DuckDB CLI read the lake directly."""
-    import duckdb
-
-    from ..engine import view_sql
-    from ..schema import all_schemas
-
-    path = lake.root / "lake.duckdb"
-    tmp = lake.root / f".lake.duckdb.{id(lake)}.tmp"
-    try:
-        con = duckdb.connect(str(tmp))
-        for table in all_schemas().values():
-            con.execute(f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, lake.root.resolve())}')
-        con.close()
-        tmp.replace(path)
-    except (OSError, duckdb.Error) as exc:  # a user's open DuckDB session must not fail an ingest
-        print(f"warning: could not refresh {path}: {exc}", file=sys.stderr)
-        tmp.unlink(missing_ok=True)
