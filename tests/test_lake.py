@@ -125,3 +125,37 @@ def test_duckdb_file_opens_views(make_lake):
     con = duckdb.connect(str(lake.root / "lake.duckdb"), read_only=True)
     assert con.execute("SELECT count(*) FROM scores").fetchone() == (9,)
     con.close()
+
+
+def test_snapshot_reads_and_leftovers(make_lake):
+    import os
+
+    from vpr_analytics.lake_check import check_lake
+
+    gt = GroundTruth.from_lists([[0], [1]], 2, kind="t", source="t")
+    lake = make_lake("d", {"a": np.eye(2)}, gt)
+    reader = Engine(lake.root)  # opened before the re-ingest: keeps its snapshot
+    ingest(lake, "d", gt, [TechniqueMatrix("a", np.eye(2)[::-1], "flip", "x")], source="t")
+    assert reader.query("SELECT sum(correct::INT) AS n FROM outcomes")["n"][0] == 2
+    with Engine(lake.root) as fresh:
+        assert fresh.query("SELECT sum(correct::INT) AS n FROM outcomes")["n"][0] == 0
+    reader.close()
+    # a dead writer's files are ignored by readers, reported and repaired
+    stray = lake.root / "scores" / "dataset=d" / "technique=a" / "part-dead-0.parquet"
+    stray.write_bytes(b"garbage")
+    (lake.root / ".staging" / "dead").mkdir(parents=True)
+    assert set(lake.leftovers()) == {stray, lake.root / ".staging" / "dead"}
+    with Engine(lake.root) as eng:
+        assert eng.query("SELECT count(*) AS n FROM scores")["n"][0] == 4
+    assert check_lake(lake) == []
+    lake.repair()
+    assert lake.leftovers() == [] and not stray.exists()
+    assert lake.manifest().retired == {}
+    assert all((lake.root / f).is_file() for f in lake.manifest().files)
+    # damage is named
+    victim = next(f for f in lake.manifest().files if f.startswith("outcomes/"))
+    with open(lake.root / victim, "r+b") as fh:
+        fh.truncate(os.path.getsize(lake.root / victim) // 2)
+    problems = check_lake(lake)
+    assert {p.file for p in problems} == {victim}
+    assert any("not a readable Parquet file" in p.problem for p in problems)

@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "vpr_analytics.cli.ingest",
     "vpr_analytics.cli.query",
     "vpr_analytics.cli.metrics",
+    "vpr_analytics.cli.lake",
 ]
 
 
