@@ -32,6 +32,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .errors import VprError
+from .faults import checkpoint
 from .schema import TableSchema, all_schemas, schema
 from .views import write_duckdb_file
 
@@ -92,6 +93,7 @@ class Manifest:
             json.dump(body, fh, indent=1, sort_keys=True)
             fh.flush()
             os.fsync(fh.fileno())
+        checkpoint("manifest.replace")
         os.replace(tmp, root / MANIFEST)  # the commit point
         _fsync_dir(root)
 
@@ -287,6 +289,7 @@ class Transaction:
         folder = self.staging / rel
         folder.mkdir(parents=True, exist_ok=True)
         name = f"part-{self.id}-{len(self._staged)}.parquet"
+        checkpoint("lake.write")
         file_cols = [c.name for c in spec.file_columns]
         pq.write_table(arrow.select(file_cols).cast(spec.arrow_schema(with_partitions=False)),
                        folder / name, row_group_size=1 << 20)
@@ -300,6 +303,7 @@ class Transaction:
         written_parts = {Path(f).parent for f in self._staged}
         dropped = [f for f in old.files if any(_under(f, p) for p in self._replace | written_parts)]
         for rel in self._staged:
+            checkpoint("lake.move")
             (root / rel).parent.mkdir(parents=True, exist_ok=True)
             os.replace(self.staging / rel, root / rel)
         _fsync_dir(root)
@@ -310,7 +314,9 @@ class Transaction:
             retired={**old.retired, **dict.fromkeys(dropped, now)},
             committed_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(now)),
         )
+        checkpoint("lake.before_manifest")
         new.write(root)
+        checkpoint("lake.after_manifest")
         write_duckdb_file(root, new)
         self.lake.collect_garbage()
 

@@ -10,7 +10,7 @@
 WITH ps_counts AS (
     SELECT system,
            count(*) AS n_queries,
-           sum(CASE WHEN correct THEN 1 ELSE 0 END) AS n_correct
+           CAST(sum(CASE WHEN correct THEN 1 ELSE 0 END) AS BIGINT) AS n_correct
     FROM system_outcomes
     GROUP BY system
 ),

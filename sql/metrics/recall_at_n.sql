@@ -12,7 +12,7 @@ WITH rn_outcomes AS (
 SELECT technique,
        CAST($n AS INTEGER) AS n,
        count(*) AS n_queries,
-       sum(CASE WHEN first_correct_rank <= $n THEN 1 ELSE 0 END) AS n_hit,
+       CAST(sum(CASE WHEN first_correct_rank <= $n THEN 1 ELSE 0 END) AS BIGINT) AS n_hit,
        -- edge rule (all of sql/metrics): a ratio with a zero denominator is NULL (NaN in the frame)
        CAST(sum(CASE WHEN first_correct_rank <= $n THEN 1 ELSE 0 END) AS DOUBLE) / NULLIF(count(*), 0) AS recall
 FROM rn_outcomes

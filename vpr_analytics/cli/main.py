@@ -22,6 +22,9 @@ COMMAND_MODULES = [
     "vpr_analytics.cli.query",
     "vpr_analytics.cli.metrics",
     "vpr_analytics.cli.lake",
+    "vpr_analytics.cli.complementarity",
+    "vpr_analytics.cli.significance",
+    "vpr_analytics.cli.fusion",
 ]
 
 

@@ -15,6 +15,7 @@ import pyarrow as pa
 
 from ..engine import Engine
 from ..errors import VprError
+from ..faults import checkpoint
 from ..lake import Lake, tables_with_dataset
 from ..schema import schema
 from ..slug import slugify
@@ -158,6 +159,7 @@ def ingest(
         for m, sim in zip(techniques, matrices, strict=True):
             tx.write("scores", scores_table(sim), origin=m.source,
                      partition={"dataset": dataset, "technique": m.technique})
+        checkpoint("ingest.outcomes")
         with Engine(tx.staging) as eng:
             outcomes = eng.arrow("outcomes/outcomes", dataset=dataset)
         tx.write("outcomes", outcomes, origin="outcomes/outcomes")

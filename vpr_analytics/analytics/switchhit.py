@@ -1,0 +1,190 @@
+"""SwitchHit (SPEC 4, thesis chapter 4): start with the primary, switch while unsure.
+
+For a test query: current = primary; accept its match if its posterior (SPEC 3, from a model
+trained on the other folds) exceeds theta; otherwise switch to the best untried technique,
+ranked by the query-level complementarity P(C_AB) with A = primary (variant: A = current) or,
+in the `dataset` ranking variant, by the training folds' dataset-level C_BA; repeat; if no
+technique exceeds theta, answer with the tried one of highest posterior (ties: input order).
+`order="sequential"` is the thesis's Algorithm 1 (SwitchFuse units): try in list order.
+
+The decision logic is set-based: one polars operation per switch step over every query of
+every run (a run is one ordered technique list), so many combinations are decided at once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import polars as pl
+
+from ..engine import Engine
+from ..errors import VprError
+from .evidence import EvidenceConfig, cross_validation_split, evidence_values, fit_evidence, safe_ratio
+from .folds import FOLD_ORDERS, fold_frame
+
+RANKINGS = ("query", "dataset")
+REFERENCES = ("primary", "current")
+ORDERS = ("complementarity", "sequential")
+DECISION_COLUMNS = ["query_id", "fold", "path", "n_switches", "chosen", "top1_ref_id", "posterior", "correct",
+                    "techniques_run"]
+
+
+@dataclass
+class SwitchHitConfig:
+    """Every SPEC 3-4 setting of SwitchHit, defaults as SPEC states them."""
+
+    threshold: float = 0.5
+    folds: int = 4
+    fold_order: str = "contiguous"
+    seed: int = 0
+    bins: int = 10
+    likelihood: str = "bayes"
+    alpha: float = 1.0
+    calibration: str = "minmax"
+    evidence: str = "top1"
+    ranking: str = "query"
+    reference: str = "primary"
+    order: str = "complementarity"
+
+    def evidence_config(self) -> EvidenceConfig:
+        return EvidenceConfig(bins=self.bins, likelihood=self.likelihood, alpha=self.alpha,
+                              calibration=self.calibration, evidence=self.evidence)
+
+    def validate(self) -> None:
+        theta = self.threshold
+        if not (isinstance(theta, int | float) and math.isfinite(theta) and 0.0 <= theta <= 1.0):
+            raise VprError(f"--threshold must be in [0, 1], got {theta!r}")
+        if self.fold_order not in FOLD_ORDERS:
+            raise VprError(f"--fold-order must be one of {', '.join(FOLD_ORDERS)}, got {self.fold_order!r}")
+        for flag, value, allowed in (("--ranking", self.ranking, RANKINGS), ("--reference", self.reference, REFERENCES),
+                                     ("order", self.order, ORDERS)):
+            if value not in allowed:
+                raise VprError(f"{flag} must be one of {', '.join(allowed)}, got {value!r}")
+        self.evidence_config().validate()
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+@dataclass
+class Prepared:
+    """Per-technique evidence of every query under cross-validation, computed once and shared
+    by every run: `queries` (technique, query_id, fold, posterior, top1_ref_id, correct,
+    likelihoods), and the ranking keys the config needs."""
+
+    queries: pl.DataFrame
+    pair_keys: pl.DataFrame | None  # query_id, reference, technique, key  (ranking "query")
+    dataset_keys: pl.DataFrame | None  # fold, reference, technique, key    (ranking "dataset")
+
+
+def check_techniques(techniques: list[str], *, minimum: int = 1) -> list[str]:
+    techniques = list(techniques)
+    if len(techniques) < minimum:
+        raise VprError(f"SwitchHit needs at least {minimum} technique(s), got {len(techniques)}: "
+                       f"{', '.join(techniques) or 'none'}")
+    dup = sorted({t for t in techniques if techniques.count(t) > 1})
+    if dup:
+        raise VprError(f"technique(s) {', '.join(dup)} listed more than once")
+    return techniques
+
+
+def prepare(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig) -> Prepared:
+    """Folds, then the SPEC 3 evidence of every technique (each query from the model trained on
+    the other folds), then the ranking keys: computed once for any number of runs."""
+    config.validate()
+    techniques = check_techniques(techniques)
+    values = evidence_values(engine, dataset, techniques, config.evidence)
+    ids = values["query_id"].unique().sort().to_numpy()
+    folds = fold_frame(ids, int(config.folds), config.fold_order, int(config.seed))
+    training, test = cross_validation_split(folds)
+    model = fit_evidence(engine, dataset, techniques, config.evidence_config(), training, test)
+    queries = model.queries.rename({"model": "fold"})
+    pair_keys = dataset_keys = None
+    if config.order == "complementarity" and config.ranking == "query":
+        engine.register("switching_query_evidence", queries)
+        pair_keys = engine.sql("switching/query_complementarity").select(
+            "query_id", "reference", "technique",
+            safe_ratio(pl.col("numerator"), pl.col("denominator")).alias("key"))
+    elif config.order == "complementarity":
+        dataset_keys = engine.sql("switching/dataset_complementarity").select(
+            pl.col("model").alias("fold"), "reference", "technique", pl.col("complementarity").alias("key"))
+    return Prepared(queries=queries, pair_keys=pair_keys, dataset_keys=dataset_keys)
+
+
+def runs_frame(runs: list[list[str]]) -> pl.DataFrame:
+    """(run, technique, pos) for ordered technique lists; run = index in `runs`."""
+    rows = [(r, t, p) for r, techs in enumerate(runs) for p, t in enumerate(check_techniques(techs))]
+    return pl.DataFrame(rows, schema={"run": pl.Int32, "technique": pl.String, "pos": pl.Int32}, orient="row")
+
+
+def _with_key(cand: pl.DataFrame, prepared: Prepared, config: SwitchHitConfig) -> pl.DataFrame:
+    """Ranking key of each candidate (larger = try first); ties are broken by pos afterwards."""
+    if config.order == "sequential":
+        return cand.with_columns((-pl.col("pos")).cast(pl.Float64).alias("key"))
+    ref = "primary" if config.reference == "primary" else "current"
+    if prepared.pair_keys is not None:
+        return cand.join(prepared.pair_keys, left_on=["query_id", ref, "technique"],
+                         right_on=["query_id", "reference", "technique"], how="left")
+    assert prepared.dataset_keys is not None
+    return cand.join(prepared.dataset_keys, left_on=["fold", ref, "technique"],
+                     right_on=["fold", "reference", "technique"], how="left")
+
+
+def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> pl.DataFrame:
+    """Decisions of every run (frame from `runs_frame`) for every query: one row per (run, query)."""
+    theta = float(config.threshold)
+    keys = ["run", "query_id"]
+    long = runs.join(prepared.queries.select("technique", "query_id", "fold", "posterior", "top1_ref_id", "correct"),
+                     on="technique")
+    first = long.filter(pl.col("pos") == 0)
+    tried = first.select(*keys, "technique", "pos", "posterior", pl.lit(0, dtype=pl.Int32).alias("step"))
+    state = first.select(*keys, pl.col("technique").alias("primary"), pl.col("technique").alias("current"),
+                         (pl.col("posterior") > theta).alias("decided"))
+    n_max = int(runs.group_by("run").len()["len"].max() or 1)
+    for step in range(1, n_max):
+        open_ = state.filter(~pl.col("decided")).select(*keys, "primary", "current")
+        if open_.height == 0:
+            break
+        cand = (long.join(open_, on=keys)
+                .join(tried.select(*keys, "technique"), on=[*keys, "technique"], how="anti"))
+        if cand.height == 0:
+            break
+        best = (_with_key(cand, prepared, config)
+                .sort([*keys, "key", "pos"], descending=[False, False, True, False], nulls_last=True)
+                .group_by(keys, maintain_order=True).first())
+        tried = pl.concat([tried, best.select(*keys, "technique", "pos", "posterior",
+                                              pl.lit(step, dtype=pl.Int32).alias("step"))])
+        state = (state.join(best.select(*keys, pl.col("technique").alias("new"), pl.col("posterior").alias("new_p")),
+                            on=keys, how="left")
+                 .with_columns(pl.coalesce("new", "current").alias("current"),
+                               (pl.col("decided") | (pl.col("new_p") > theta).fill_null(False)).alias("decided"))
+                 .drop("new", "new_p"))
+    last = tried.sort([*keys, "step"], descending=[False, False, True]).group_by(keys, maintain_order=True).first()
+    highest = (tried.sort([*keys, "posterior", "pos"], descending=[False, False, True, False])
+               .group_by(keys, maintain_order=True).first())
+    paths = tried.sort([*keys, "step"]).group_by(keys, maintain_order=True).agg(pl.col("technique").alias("path"))
+    sizes = runs.group_by("run").agg(pl.len().cast(pl.Int32).alias("n_members"))
+    chosen = (state.select(*keys, "decided")
+              .join(last.select(*keys, pl.col("technique").alias("last")), on=keys)
+              .join(highest.select(*keys, pl.col("technique").alias("highest")), on=keys)
+              .select(*keys, pl.when(pl.col("decided")).then("last").otherwise("highest").alias("chosen")))
+    ranked_by_query = config.order == "complementarity" and config.ranking == "query"
+    out = (chosen.join(paths, on=keys)
+           .join(long.select(*keys, pl.col("technique").alias("chosen"), "fold", "top1_ref_id", "posterior", "correct"),
+                 on=[*keys, "chosen"])
+           .join(sizes, on="run")
+           .with_columns((pl.col("path").list.len() - 1).cast(pl.Int32).alias("n_switches")))
+    run_cost = pl.col("n_members") if ranked_by_query else pl.col("path").list.len()
+    out = out.with_columns(
+        pl.when(pl.col("n_switches") == 0).then(1).otherwise(run_cost).cast(pl.Int32).alias("techniques_run"))
+    return out.select("run", *DECISION_COLUMNS).sort(keys)
+
+
+def switchhit_decisions(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig) -> pl.DataFrame:
+    """SwitchHit over the ordered `techniques` (first = primary): one row per query with
+    query_id, fold, path (list[str]), n_switches, chosen, top1_ref_id, posterior, correct,
+    techniques_run (SPEC 4). A single technique is allowed here and equals that technique."""
+    techniques = check_techniques(techniques)
+    prepared = prepare(engine, dataset, techniques, config)
+    return decide(prepared, runs_frame([techniques]), config).drop("run")
