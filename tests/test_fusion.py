@@ -102,7 +102,8 @@ def test_fusion_matches_reference(case):
         assert (row["fused_ref_id"], row["correct"]) == (ref_id, correct)
         assert row["fused_score"] == score  # exact: the same IEEE operations, integer sums
         assert row["n_fused"] == len(set(selection[row["query_id"]]))
-        assert fusion.EPS <= row["fused_score"] <= 1 - fusion.EPS
+        # each D^ is in [eps, 1 - eps], floored to a multiple of 2^-40 before summing
+        assert fusion.EPS - 2.0**-40 <= row["fused_score"] <= 1 - fusion.EPS
 
 
 @SETTINGS

@@ -32,7 +32,8 @@ def engine(tmp_path_factory) -> Engine:
 
 def frame(system: str, correct: list[bool], score: list[float]) -> pl.DataFrame:
     return pl.DataFrame({"system": [system] * len(correct), "query_id": list(range(len(correct))),
-                         "correct": correct, "score": score})
+                         "correct": correct, "score": [float(v) for v in score]},
+                        schema={"system": pl.String, "query_id": pl.Int64, "correct": pl.Boolean, "score": pl.Float64})
 
 
 def quiet(fn, *args, **kw):
@@ -125,7 +126,7 @@ def test_all_correct_and_single_query(engine):
 
 
 def test_empty_frame_gives_empty_result(engine):
-    empty = frame("x", [], []).cast({"score": pl.Float64, "correct": pl.Boolean, "query_id": pl.Int64})
+    empty = frame("x", [], [])
     out = system_metrics(engine, empty)
     assert out.columns == SYSTEM_COLUMNS and out.height == 0
 

@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "vpr_analytics.cli.complementarity",
     "vpr_analytics.cli.significance",
     "vpr_analytics.cli.fusion",
+    "vpr_analytics.cli.switchhit",
 ]
 
 

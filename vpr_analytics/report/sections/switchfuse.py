@@ -1,0 +1,8 @@
+"""switchfuse section (filled in as the analysis lands)."""
+
+from __future__ import annotations
+
+from ..items import Entry
+
+SECTION = ("switchfuse", "switchfuse", "")
+ENTRIES: list[Entry] = []
