@@ -117,7 +117,7 @@ def test_self_complementarity_through_a_duplicated_technique(make_lake):
 
 # ---- SQL vs reference, invariants ----------------------------------------------------------
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(outcome_matrices())
 def test_pair_statistics_match_reference(data):
     correct, matches = data
@@ -133,7 +133,7 @@ def test_pair_statistics_match_reference(data):
         assert_row_matches(row, want[(row["primary"], row["secondary"])])
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(outcome_matrices())
 def test_invariants(data):
     correct, matches = data

@@ -7,7 +7,6 @@ import sys
 import time
 
 import pytest
-
 from test_crash_safety import WRITER, run_writer
 
 VPR = [sys.executable, "-m", "vpr_analytics.cli"]

@@ -89,12 +89,15 @@ class Manifest:
         tmp = root / f".{MANIFEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
         body = {"format": 1, "version": self.version, "committed_at": self.committed_at,
                 "files": self.files, "retired": self.retired}
-        with open(tmp, "w") as fh:
-            json.dump(body, fh, indent=1, sort_keys=True)
-            fh.flush()
-            os.fsync(fh.fileno())
-        checkpoint("manifest.replace")
-        os.replace(tmp, root / MANIFEST)  # the commit point
+        try:
+            with open(tmp, "w") as fh:
+                json.dump(body, fh, indent=1, sort_keys=True)
+                fh.flush()
+                os.fsync(fh.fileno())
+            checkpoint("manifest.replace")
+            os.replace(tmp, root / MANIFEST)  # the commit point
+        finally:
+            tmp.unlink(missing_ok=True)
         _fsync_dir(root)
 
     def table_files(self, table: str) -> list[str]:
@@ -291,8 +294,11 @@ class Transaction:
         name = f"part-{self.id}-{len(self._staged)}.parquet"
         checkpoint("lake.write")
         file_cols = [c.name for c in spec.file_columns]
-        pq.write_table(arrow.select(file_cols).cast(spec.arrow_schema(with_partitions=False)),
-                       folder / name, row_group_size=1 << 20)
+        try:
+            pq.write_table(arrow.select(file_cols).cast(spec.arrow_schema(with_partitions=False)),
+                           folder / name, row_group_size=1 << 20)
+        except OSError as exc:  # ENOSPC, EIO, quota: the transaction aborts, the lake stays as it was
+            raise VprError(f"cannot write {folder / name}: {exc.strerror or exc}") from None
         self._staged[str(rel / name)] = {"rows": arrow.num_rows, "sha256": file_sha256(folder / name)}
         self.rows[spec.name] = self.rows.get(spec.name, 0) + arrow.num_rows
 
@@ -302,11 +308,27 @@ class Transaction:
         old = self.lake.manifest()
         written_parts = {Path(f).parent for f in self._staged}
         dropped = [f for f in old.files if any(_under(f, p) for p in self._replace | written_parts)]
-        for rel in self._staged:
-            checkpoint("lake.move")
-            (root / rel).parent.mkdir(parents=True, exist_ok=True)
-            os.replace(self.staging / rel, root / rel)
-        _fsync_dir(root)
+        moved: list[str] = []
+        try:
+            for rel in self._staged:
+                checkpoint("lake.move")
+                (root / rel).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(self.staging / rel, root / rel)
+                moved.append(rel)
+            _fsync_dir(root)
+            self._switch_manifest(old, dropped)
+        except BaseException as exc:
+            if not (root / MANIFEST).exists() or self.lake.manifest().version == old.version:
+                for rel in moved:  # not committed: take our files back out of the table folders
+                    (root / rel).unlink(missing_ok=True)
+                    _remove_empty_parents(root / rel, root)
+            if isinstance(exc, OSError):
+                raise VprError(f"cannot commit to lake {root}: {exc.strerror or exc}") from None
+            raise
+        self.lake.collect_garbage()
+
+    def _switch_manifest(self, old: Manifest, dropped: list[str]) -> None:
+        root = self.lake.root
         now = time.time()
         new = Manifest(
             version=old.version + 1,
@@ -318,7 +340,6 @@ class Transaction:
         new.write(root)
         checkpoint("lake.after_manifest")
         write_duckdb_file(root, new)
-        self.lake.collect_garbage()
 
 
 def file_sha256(path: Path) -> str:

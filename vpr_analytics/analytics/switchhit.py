@@ -131,17 +131,35 @@ def _with_key(cand: pl.DataFrame, prepared: Prepared, config: SwitchHitConfig) -
                      right_on=["fold", "reference", "technique"], how="left")
 
 
-def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> pl.DataFrame:
-    """Decisions of every run (frame from `runs_frame`) for every query: one row per (run, query)."""
-    theta = float(config.threshold)
+def _static_tried(long: pl.DataFrame, prepared: Prepared, config: SwitchHitConfig) -> pl.DataFrame:
+    """Tried techniques when the order of alternatives is fixed per query (ranking against the
+    primary, or sequential): rank every member once, primary first, then stop at the first
+    posterior > theta. One sort over all runs and queries."""
     keys = ["run", "query_id"]
-    long = runs.join(prepared.queries.select("technique", "query_id", "fold", "posterior", "top1_ref_id", "correct"),
-                     on="technique")
+    theta = float(config.threshold)
+    primary = long.filter(pl.col("pos") == 0).select(*keys, pl.col("technique").alias("primary"))
+    ranked = (_with_key(long.join(primary, on=keys), prepared, config)
+              .with_columns((pl.col("pos") != 0).alias("_alt"))
+              .sort([*keys, "_alt", "key", "pos"], descending=[False, False, False, True, False], nulls_last=True)
+              .with_columns(pl.int_range(pl.len(), dtype=pl.Int32).over(keys).alias("step")))
+    accept = (ranked.filter(pl.col("posterior") > theta).group_by(keys)
+              .agg(pl.col("step").min().alias("accept_step")))
+    return (ranked.join(accept, on=keys, how="left")
+            .filter(pl.col("accept_step").is_null() | (pl.col("step") <= pl.col("accept_step")))
+            .select(*keys, "technique", "pos", "posterior", "step",
+                    pl.col("accept_step").is_not_null().alias("decided")))
+
+
+def _dynamic_tried(long: pl.DataFrame, prepared: Prepared, config: SwitchHitConfig) -> pl.DataFrame:
+    """Tried techniques when the ranking depends on the current technique (reference
+    "current"): one set-based step per switch, over every undecided (run, query)."""
+    keys = ["run", "query_id"]
+    theta = float(config.threshold)
     first = long.filter(pl.col("pos") == 0)
     tried = first.select(*keys, "technique", "pos", "posterior", pl.lit(0, dtype=pl.Int32).alias("step"))
     state = first.select(*keys, pl.col("technique").alias("primary"), pl.col("technique").alias("current"),
                          (pl.col("posterior") > theta).alias("decided"))
-    n_max = int(runs.group_by("run").len()["len"].max() or 1)
+    n_max = int(long.group_by(keys).len()["len"].max() or 1)
     for step in range(1, n_max):
         open_ = state.filter(~pl.col("decided")).select(*keys, "primary", "current")
         if open_.height == 0:
@@ -160,24 +178,33 @@ def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> p
                  .with_columns(pl.coalesce("new", "current").alias("current"),
                                (pl.col("decided") | (pl.col("new_p") > theta).fill_null(False)).alias("decided"))
                  .drop("new", "new_p"))
-    last = tried.sort([*keys, "step"], descending=[False, False, True]).group_by(keys, maintain_order=True).first()
-    highest = (tried.sort([*keys, "posterior", "pos"], descending=[False, False, True, False])
-               .group_by(keys, maintain_order=True).first())
-    paths = tried.sort([*keys, "step"]).group_by(keys, maintain_order=True).agg(pl.col("technique").alias("path"))
+    return tried.join(state.select(*keys, "decided"), on=keys)
+
+
+def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> pl.DataFrame:
+    """Decisions of every run (frame from `runs_frame`) for every query: one row per (run, query)."""
+    keys = ["run", "query_id"]
+    long = runs.join(prepared.queries.select("technique", "query_id", "fold", "posterior", "top1_ref_id", "correct"),
+                     on="technique")
+    dynamic = config.order == "complementarity" and config.reference == "current"
+    tried = (_dynamic_tried if dynamic else _static_tried)(long, prepared, config).sort([*keys, "step"])
+    grouped = tried.group_by(keys, maintain_order=True)
+    summary = grouped.agg(
+        pl.col("technique").alias("path"),
+        pl.col("decided").first(),
+        pl.col("technique").last().alias("last"),
+        pl.col("technique").sort_by(["posterior", "pos"], descending=[True, False]).first().alias("highest"),
+    )
     sizes = runs.group_by("run").agg(pl.len().cast(pl.Int32).alias("n_members"))
-    chosen = (state.select(*keys, "decided")
-              .join(last.select(*keys, pl.col("technique").alias("last")), on=keys)
-              .join(highest.select(*keys, pl.col("technique").alias("highest")), on=keys)
-              .select(*keys, pl.when(pl.col("decided")).then("last").otherwise("highest").alias("chosen")))
     ranked_by_query = config.order == "complementarity" and config.ranking == "query"
-    out = (chosen.join(paths, on=keys)
-           .join(long.select(*keys, pl.col("technique").alias("chosen"), "fold", "top1_ref_id", "posterior", "correct"),
-                 on=[*keys, "chosen"])
-           .join(sizes, on="run")
-           .with_columns((pl.col("path").list.len() - 1).cast(pl.Int32).alias("n_switches")))
     run_cost = pl.col("n_members") if ranked_by_query else pl.col("path").list.len()
-    out = out.with_columns(
-        pl.when(pl.col("n_switches") == 0).then(1).otherwise(run_cost).cast(pl.Int32).alias("techniques_run"))
+    out = (summary.with_columns(pl.when(pl.col("decided")).then("last").otherwise("highest").alias("chosen"),
+                                (pl.col("path").list.len() - 1).cast(pl.Int32).alias("n_switches"))
+           .join(long.select(*keys, pl.col("technique").alias("chosen"), "fold", "top1_ref_id", "posterior",
+                             "correct"), on=[*keys, "chosen"])
+           .join(sizes, on="run")
+           .with_columns(pl.when(pl.col("n_switches") == 0).then(1).otherwise(run_cost).cast(pl.Int32)
+                         .alias("techniques_run")))
     return out.select("run", *DECISION_COLUMNS).sort(keys)
 
 

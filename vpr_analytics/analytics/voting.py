@@ -1,0 +1,188 @@
+"""Universal voting schemes over technique ballots (SPEC 6), set-based for all queries at once.
+
+Voters are techniques, candidates reference ids. `voting/ballots` builds the profile (each
+voter's top-K ballot plus its confidence for every candidate), registered as `vote_ballots`;
+`voting/candidates` its per-candidate tallies (`vote_candidates`); each scheme is one SQL
+statement over those views, IRV one statement per round over all undecided queries.
+Weighted schemes and adaptive scheme selection (beyond the thesis) live in `voting_folds`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import polars as pl
+
+from ..engine import Engine
+from ..errors import VprError
+
+THESIS_SCHEMES = ("plurality", "borda", "condorcet", "contingent", "irv")
+EXTRA_SCHEMES = ("weighted_plurality", "weighted_borda", "adaptive")
+ALL_SCHEMES = THESIS_SCHEMES + EXTRA_SCHEMES
+DEFAULT_TOP_K = 10
+WINNER_COLUMNS = ["query_id", "winner_ref_id", "summed_confidence", "has_condorcet_winner"]
+DECISION_COLUMNS = ["query_id", "scheme", "winner_ref_id", "score", "correct"]
+BALLOTS_VIEW, CANDIDATES_VIEW, IRV_VIEW, WEIGHTS_VIEW = "vote_ballots", "vote_candidates", "vote_irv", "vote_weights"
+
+
+@dataclass(frozen=True)
+class VoteConfig:
+    """Ballot depth and the cross-validation behind the weighted and adaptive schemes."""
+
+    top_k: int = DEFAULT_TOP_K
+    folds: int = 4
+    fold_order: str = "contiguous"
+    seed: int = 0
+
+
+def parse_schemes(text: str | Sequence[str]) -> list[str]:
+    """Scheme names from `"all"`, one name, or a comma list; unknown names raise VprError."""
+    parts = [p.strip() for p in (text.split(",") if isinstance(text, str) else text) if p.strip()]
+    if not parts:
+        raise VprError(f"no voting scheme given; choose from {', '.join(ALL_SCHEMES)} or all")
+    out: list[str] = []
+    for part in parts:
+        names = list(ALL_SCHEMES) if part.lower() == "all" else [part.lower()]
+        for name in names:
+            if name not in ALL_SCHEMES:
+                raise VprError(f"unknown voting scheme {part!r}; choose from {', '.join(ALL_SCHEMES)} or all")
+            if name not in out:
+                out.append(name)
+    return out
+
+
+def check_vote_input(engine: Engine, dataset: str, techniques: Sequence[str], top_k: int) -> list[str]:
+    """The voters after checks: K >= 1, at least two voters, every technique in the dataset."""
+    if top_k < 1:
+        raise VprError(f"--top-k must be at least 1, got {top_k}")
+    voters = list(dict.fromkeys(techniques))
+    known = engine.query("SELECT technique FROM techniques WHERE dataset = $dataset ORDER BY technique",
+                         {"dataset": dataset})["technique"].to_list()
+    if not known:
+        raise VprError(f"dataset {dataset!r} has no techniques in the lake (ingest it first)")
+    unknown = [t for t in voters if t not in known]
+    if unknown:
+        raise VprError(f"unknown technique {unknown[0]!r} in dataset {dataset}; it has: {', '.join(known)}")
+    if len(voters) < 2:
+        raise VprError(f"voting needs at least two voters (techniques), got {len(voters)}: {', '.join(voters) or 'none'}")
+    return voters
+
+
+def build_profile(engine: Engine, dataset: str, voters: list[str], top_k: int) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """Ballots (the profile) and candidate tallies, registered as vote_ballots and vote_candidates."""
+    ballots = engine.sql("voting/ballots", dataset=dataset, techniques=voters, top_k=top_k)
+    if ballots.is_empty():
+        raise VprError(f"dataset {dataset} has no scores for {', '.join(voters)}")
+    engine.register(BALLOTS_VIEW, ballots)
+    candidates = engine.sql("voting/candidates", top_k=top_k)
+    engine.register(CANDIDATES_VIEW, candidates)
+    return ballots, candidates
+
+
+def _winners(frame: pl.DataFrame) -> pl.DataFrame:
+    """The common winner frame: query_id, winner_ref_id, summed_confidence, has_condorcet_winner."""
+    if "has_condorcet_winner" not in frame.columns:
+        frame = frame.with_columns(pl.lit(None, pl.Boolean).alias("has_condorcet_winner"))
+    return frame.select(
+        pl.col("query_id").cast(pl.Int32), pl.col("winner_ref_id").cast(pl.Int32),
+        pl.col("summed_confidence").cast(pl.Float64), pl.col("has_condorcet_winner"),
+    ).sort("query_id")
+
+
+def irv_winners(engine: Engine, ballots: pl.DataFrame) -> pl.DataFrame:
+    """Instant runoff for every query: one SQL round over all undecided queries per iteration."""
+    standing = ballots.filter(pl.col("rank").is_not_null()).select("voter", "query_id", "ref_id", "rank")
+    won = []
+    while standing.height:
+        engine.register(IRV_VIEW, standing)
+        status = engine.sql("voting/irv_round")
+        won.append(status.filter(pl.col("status") == "won").select(
+            "query_id", pl.col("ref_id").alias("winner_ref_id"), "summed_confidence"))
+        keep = status.filter(pl.col("status") == "continuing").select("query_id", "ref_id")
+        standing = standing.join(keep, on=["query_id", "ref_id"], how="semi")
+    return _winners(pl.concat(won))
+
+
+def scheme_winners(engine: Engine, scheme: str, ballots: pl.DataFrame, top_k: int) -> pl.DataFrame:
+    """Winners of one unweighted scheme over the registered profile (or weighted, given vote_weights)."""
+    if scheme == "irv":
+        return irv_winners(engine, ballots)
+    if scheme in ("borda", "weighted_borda"):
+        return _winners(engine.sql(f"voting/{scheme}", top_k=top_k))
+    if scheme in ("plurality", "condorcet", "contingent", "weighted_plurality"):
+        return _winners(engine.sql(f"voting/{scheme}"))
+    raise VprError(f"unknown voting scheme {scheme!r}")
+
+
+def ground_truth_pairs(engine: Engine, dataset: str) -> pl.DataFrame:
+    return engine.query("SELECT query_id, ref_id FROM ground_truth WHERE dataset = $dataset", {"dataset": dataset})
+
+
+def with_outcome(winners: pl.DataFrame, gt: pl.DataFrame, scheme: str, n_voters: int) -> pl.DataFrame:
+    """Decision rows: score = summed confidence / voters (SPEC 6), correct = winner in GT(q)."""
+    hits = gt.select(pl.col("query_id").cast(pl.Int32), pl.col("ref_id").cast(pl.Int32).alias("winner_ref_id"),
+                     pl.lit(True).alias("correct"))
+    return winners.join(hits, on=["query_id", "winner_ref_id"], how="left").select(
+        "query_id", pl.lit(scheme).alias("scheme"), "winner_ref_id",
+        (pl.col("summed_confidence") / n_voters).alias("score"),
+        pl.col("correct").fill_null(False), "has_condorcet_winner",
+    )
+
+
+def vote_decisions(engine: Engine, dataset: str, techniques: Sequence[str], schemes: Sequence[str],
+                   config: VoteConfig = VoteConfig()) -> pl.DataFrame:
+    """One row per (scheme, query): query_id, scheme, winner_ref_id, score, correct, has_condorcet_winner.
+
+    Rows follow `schemes`, then query id. `has_condorcet_winner` is null except for condorcet.
+    """
+    from . import voting_folds
+
+    schemes = parse_schemes(list(schemes))
+    voters = check_vote_input(engine, dataset, techniques, config.top_k)
+    ballots, _ = build_profile(engine, dataset, voters, config.top_k)
+    gt = ground_truth_pairs(engine, dataset)
+    plain = [s for s in THESIS_SCHEMES if s in schemes or "adaptive" in schemes]
+    done: dict[str, pl.DataFrame] = {}
+    for scheme in plain:
+        done[scheme] = with_outcome(scheme_winners(engine, scheme, ballots, config.top_k), gt, scheme, len(voters))
+    weighted = [s for s in schemes if s.startswith("weighted_")]
+    if weighted:
+        engine.register(WEIGHTS_VIEW, voting_folds.voter_weights(engine, dataset, voters, config))
+        for scheme in weighted:
+            done[scheme] = with_outcome(scheme_winners(engine, scheme, ballots, config.top_k), gt, scheme, len(voters))
+    if "adaptive" in schemes:
+        done["adaptive"] = voting_folds.adaptive_decisions(pl.concat([done[s] for s in THESIS_SCHEMES]), config)
+    return pl.concat([done[s] for s in schemes])
+
+
+def vote_summary(engine: Engine, decisions: pl.DataFrame, *, n_voters: int, top_k: int) -> pl.DataFrame:
+    """Per scheme: scheme, n_correct, accuracy, auc_pr, ep, condorcet_winner_share, n_queries,
+    n_voters, top_k (rows in the order of first appearance in `decisions`).
+
+    n_correct out of n_queries are the thesis's "performance bounds" (radar charts).
+    """
+    from .metrics import system_metrics
+
+    order = decisions["scheme"].unique(maintain_order=True)
+    metrics = system_metrics(engine, decisions.select(pl.col("scheme").alias("system"), "query_id", "correct", "score"))
+    share = decisions.group_by("scheme").agg(
+        pl.when(pl.col("has_condorcet_winner").is_null().all()).then(None)
+        .otherwise(pl.col("has_condorcet_winner").cast(pl.Float64).mean()).alias("condorcet_winner_share"))
+    return (
+        pl.DataFrame({"scheme": order})
+        .join(metrics.rename({"system": "scheme"}), on="scheme", how="left", maintain_order="left")
+        .join(share, on="scheme", how="left", maintain_order="left")
+        .select("scheme", pl.col("n_correct").cast(pl.Int64), "accuracy", "auc_pr", "ep", "condorcet_winner_share",
+                pl.col("n_queries").cast(pl.Int64), pl.lit(n_voters, pl.Int32).alias("n_voters"),
+                pl.lit(top_k, pl.Int32).alias("top_k"))
+    )
+
+
+def vote_significance(engine: Engine, decisions: pl.DataFrame) -> pl.DataFrame:
+    """McNemar Z and exact p (SPEC 7) for every ordered pair of schemes."""
+    from .significance import mcnemar_pairs
+
+    schemes = decisions["scheme"].unique(maintain_order=True).to_list()
+    pairs = mcnemar_pairs(engine, decisions.select(pl.col("scheme").alias("system"), "query_id", "correct"), schemes)
+    return pairs.rename({"first": "first_scheme", "second": "second_scheme"})
