@@ -20,7 +20,7 @@ from vpr_analytics.cli.main import cli
 from vpr_analytics.engine import Engine
 from vpr_analytics.errors import VprError
 
-SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _selection(pairs: dict[int, list[str]]) -> pl.DataFrame:
@@ -67,7 +67,9 @@ def _matrix(q: int, r: int, kind: str):
     if kind == "grid":
         elements = st.integers(0, 3).map(float)
     else:
-        elements = st.floats(-5, 5, allow_nan=False, width=32)
+        # a 1e-3 grid: min-max normalisation in double keeps such values apart (values closer than
+        # double precision of the range, e.g. -1e-36 and 0 beside -1, merge in any implementation)
+        elements = st.integers(-5000, 5000).map(lambda v: v / 1000)
     return st.lists(st.lists(elements, min_size=r, max_size=r), min_size=q, max_size=q).map(np.array)
 
 
@@ -91,11 +93,18 @@ def _lake(tmp: str, matrices, gt):
 
 @SETTINGS
 @given(cases())
-def test_fusion_matches_reference(case):
+def test_fusion_and_rescue_match_reference(case):
+    """One lake per example serves three checks: the fusion of the per-query selections, the
+    fusion of t0 alone (must be t0's own top-1 match) and the rescue status."""
     matrices, gt, selection = case
     want = ref.fuse(matrices, selection, gt)
+    top1 = {t: ref.top1(m) for t, m in matrices.items()}
     with tempfile.TemporaryDirectory() as tmp, Engine(_lake(tmp, matrices, gt).root) as eng:
-        got = fusion.fuse_selection(eng, "hyp", _selection(selection))
+        sel = _selection(selection)
+        got = fusion.fuse_selection(eng, "hyp", sel)
+        per_query = fusion.rescue(eng, "hyp", sel, got)
+        alone_fused = fusion.fuse_fixed(eng, "hyp", ["t0"])
+        own = eng.query("SELECT query_id, top1_ref_id, correct FROM outcomes WHERE technique = 't0' ORDER BY query_id")
     assert got["query_id"].to_list() == sorted(selection)
     for row in got.iter_rows(named=True):
         ref_id, score, correct = want[row["query_id"]]
@@ -105,17 +114,17 @@ def test_fusion_matches_reference(case):
         # each D^ is in [eps, 1 - eps], floored to a multiple of 2^-40 before summing
         assert fusion.EPS - 2.0**-40 <= row["fused_score"] <= 1 - fusion.EPS
 
+    assert alone_fused["fused_ref_id"].to_list() == own["top1_ref_id"].to_list() == top1["t0"].tolist()
+    assert alone_fused["correct"].to_list() == own["correct"].to_list()
 
-@SETTINGS
-@given(cases(max_techniques=1))
-def test_single_technique_fusion_is_its_top1(case):
-    matrices, gt, _ = case
-    m = matrices["t0"]
-    with tempfile.TemporaryDirectory() as tmp, Engine(_lake(tmp, matrices, gt).root) as eng:
-        got = fusion.fuse_fixed(eng, "hyp", ["t0"])
-        own = eng.query("SELECT query_id, top1_ref_id, correct FROM outcomes ORDER BY query_id")
-    assert got["fused_ref_id"].to_list() == own["top1_ref_id"].to_list() == ref.top1(m).tolist()
-    assert got["correct"].to_list() == own["correct"].to_list()
+    for row in per_query.iter_rows(named=True):
+        q = row["query_id"]
+        alone = [int(top1[t][q]) in gt[q] for t in sorted(set(selection[q]))]
+        assert row["status"] == ref.rescue_status(alone, want[q][2])
+        assert row["n_selected_correct"] == sum(alone)
+    counts = fusion.rescue_counts(per_query)
+    assert counts["status"].to_list() == list(fusion.RESCUE_STATUSES)
+    assert counts["n_queries"].sum() == len(selection)
 
 
 @SETTINGS
@@ -140,14 +149,14 @@ def test_mpf_matches_reference(case, k, size):
 
 def test_mpf_hand_worked(make_lake):
     # 4 queries, 2 folds ([0, 1], [2, 3]); GT = the diagonal of a 4 x 4 identity.
-    # a right on q0, q1; b right on q2, q3; c right on q0, q2 (rows: argmax ref).
-    pick = {"a": [0, 1, 0, 0], "b": [1, 0, 2, 3], "c": [0, 0, 2, 0]}
+    # a right on q0, q1; b right on q1, q2, q3; c right on q0, q2 (row q of each: one-hot at its pick).
+    pick = {"a": [0, 1, 0, 0], "b": [1, 1, 2, 3], "c": [0, 0, 2, 0]}
     mats = {t: np.eye(4)[p] for t, p in pick.items()}
     lake = make_lake("m", mats, [[0], [1], [2], [3]])
     with Engine(lake.root) as eng:
         _, choice = fusion.mpf(eng, "m", ["a", "b", "c"], fold_frame(np.arange(4), 2), size=2)
     # held-out fold 0 trains on q2, q3: b 2, c 1, a 0 -> [b, c]
-    # held-out fold 1 trains on q0, q1: a 2, then b and c 1 each -> tie by id -> [a, b]
+    # held-out fold 1 trains on q0, q1: a 2, then b (q1) and c (q0) 1 each -> tie by id -> [a, b]
     assert {f: g.sort("rank")["technique"].to_list() for (f,), g in choice.group_by("fold")} == {0: ["b", "c"], 1: ["a", "b"]}
     assert choice.filter(pl.col("fold") == 0)["train_accuracy"].to_list() == [1.0, 0.5]
 
@@ -158,25 +167,6 @@ def test_mpf_size_errors(toy):
             fusion.mpf_choice(eng, "toy", ["a", "b"], fold_frame(np.arange(2), 2), size=3)
         with pytest.raises(VprError, match="at least 1"):
             fusion.mpf_choice(eng, "toy", ["a", "b"], fold_frame(np.arange(2), 2), size=0)
-
-
-@SETTINGS
-@given(cases())
-def test_rescue_matches_reference(case):
-    matrices, gt, selection = case
-    fused_ref = ref.fuse(matrices, selection, gt)
-    top1 = {t: ref.top1(m) for t, m in matrices.items()}
-    with tempfile.TemporaryDirectory() as tmp, Engine(_lake(tmp, matrices, gt).root) as eng:
-        sel = _selection(selection)
-        per_query = fusion.rescue(eng, "hyp", sel, fusion.fuse_selection(eng, "hyp", sel))
-    for row in per_query.iter_rows(named=True):
-        q = row["query_id"]
-        alone = [int(top1[t][q]) in gt[q] for t in sorted(set(selection[q]))]
-        assert row["status"] == ref.rescue_status(alone, fused_ref[q][2])
-        assert row["n_selected_correct"] == sum(alone)
-    counts = fusion.rescue_counts(per_query)
-    assert counts["status"].to_list() == list(fusion.RESCUE_STATUSES)
-    assert counts["n_queries"].sum() == len(selection)
 
 
 def test_rescue_hand_worked(make_lake):

@@ -209,3 +209,14 @@ def test_invariants(engine, case, shift):
     # precision at the lowest threshold is the accuracy
     points = quiet(pr_curve_points, engine, data)
     assert points["precision"][0] == pytest.approx(base["accuracy"])
+
+
+def test_metrics_sql_is_portable_to_spark():
+    sqlglot = pytest.importorskip("sqlglot")
+    from vpr_analytics import sqlfiles
+
+    names = [n for n in sqlfiles.available() if n.startswith("metrics/")]
+    assert {"metrics/recall_at_n", "metrics/pr_curve", "metrics/pr_summary", "metrics/average_precision"} <= set(names)
+    for name in names:
+        sqlglot.transpile(sqlfiles.load(name).text, read="duckdb", write="spark",
+                          unsupported_level=sqlglot.ErrorLevel.RAISE)

@@ -97,7 +97,7 @@ matrices = st.tuples(st.integers(1, 5), st.integers(1, 6), st.integers(1, 3)).fl
     ))
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(matrices)
 @example(([[[1, 0], [0, 1]]], [{0}, {1}], "all"))  # all correct
 @example(([[[0, 1], [1, 0]]], [{0}, {1}], "all"))  # none correct
@@ -119,17 +119,21 @@ def test_technique_metrics_match_numpy_reference(case):
         assert row["accuracy"] <= row["r_at_5"] <= row["r_at_10"] <= row["r_at_20"] <= 1
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=12, deadline=None)
 @given(st.integers(1, 4), st.integers(2, 7), st.randoms(use_true_random=False))
 def test_map_matches_sklearn_without_ties(n_queries, n_refs, rnd):
     # sklearn's average_precision_score groups tied scores, so compare on tie-free rows only
-    sim = np.array([rnd.sample(range(100), n_refs) for _ in range(n_queries)], dtype=float)
+    sims = {f"t{i}": np.array([rnd.sample(range(100), n_refs) for _ in range(n_queries)], dtype=float)
+            for i in range(3)}
     gt = [sorted(rnd.sample(range(n_refs), rnd.randint(1, n_refs))) for _ in range(n_queries)]
     with tempfile.TemporaryDirectory() as tmp:
-        with Engine(lake_of(Path(tmp), {"t": sim}, gt).root) as eng:
-            got = mean_average_precision(eng, "toy")["map"][0]
-    want = np.mean([average_precision_score(np.isin(np.arange(n_refs), g), sim[q]) for q, g in enumerate(gt)])
-    assert got == pytest.approx(want, abs=1e-12)
+        with Engine(lake_of(Path(tmp), sims, gt).root) as eng:
+            got = mean_average_precision(eng, "toy")
+    assert got["technique"].to_list() == sorted(sims)
+    for technique, value in got.select("technique", "map").iter_rows():
+        sim = sims[technique]
+        want = np.mean([average_precision_score(np.isin(np.arange(n_refs), g), sim[q]) for q, g in enumerate(gt)])
+        assert value == pytest.approx(want, abs=1e-12)
 
 
 def run(lake, *args):

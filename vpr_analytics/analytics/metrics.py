@@ -58,13 +58,9 @@ _WHY = {
 }
 
 
-def check_recall_base(recall_base: str, n_with_gt: int | None) -> None:
+def check_recall_base(recall_base: str) -> None:
     if recall_base not in RECALL_BASES:
         raise VprError(f"unknown recall base {recall_base!r}; choose one of {', '.join(RECALL_BASES)}")
-    if recall_base == "queries" and n_with_gt is None:
-        raise VprError("recall base 'queries' needs n_with_gt (the number of queries with non-empty GT)")
-    if n_with_gt is not None and n_with_gt < 0:
-        raise VprError(f"n_with_gt must be >= 0, got {n_with_gt}")
 
 
 def _checked_outcomes(outcomes: pl.DataFrame) -> pl.DataFrame:
@@ -97,12 +93,15 @@ def _checked_outcomes(outcomes: pl.DataFrame) -> pl.DataFrame:
 
 def _register_curve(engine: Engine, outcomes: pl.DataFrame, recall_base: str, n_with_gt: int | None) -> pl.DataFrame:
     """Register `outcomes` as system_outcomes and its PR curve as system_pr_curve; return the curve."""
-    check_recall_base(recall_base, n_with_gt)
+    check_recall_base(recall_base)
     frame = _checked_outcomes(outcomes)
-    if recall_base == "queries" and frame.height:
-        most = frame.group_by("system").agg(pl.col("correct").sum().alias("n")).sort("n", descending=True).row(0)
-        if n_with_gt is not None and most[1] > n_with_gt:
-            raise VprError(f"n_with_gt {n_with_gt} is less than the {most[1]} correct queries of system {most[0]}")
+    if recall_base == "queries":
+        if n_with_gt is None:
+            raise VprError("recall base 'queries' needs n_with_gt (the number of queries with non-empty GT)")
+        most = frame.group_by("system").agg(pl.col("correct").sum().alias("n")).sort("n", descending=True)
+        if most.height and most["n"][0] > n_with_gt:
+            raise VprError(f"n_with_gt {n_with_gt} is less than the {most['n'][0]} correct queries "
+                           f"of system {most['system'][0]}")
     engine.register(OUTCOME_VIEW, frame)
     curve = engine.sql("metrics/pr_curve", recall_base=recall_base, n_with_gt=n_with_gt)
     engine.register(CURVE_VIEW, curve)
@@ -179,7 +178,7 @@ def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | 
     are exactly TECHNIQUE_COLUMNS. R@N always divides by all queries (see
     sql/metrics/recall_at_n.sql); `recall_base` selects the PR recall denominator.
     """
-    check_recall_base(recall_base, 0)
+    check_recall_base(recall_base)
     outcomes = technique_outcomes(engine, dataset, techniques)
     n_with_gt = queries_with_gt(engine, dataset) if recall_base == "queries" else None
     with warnings.catch_warnings(record=True) as caught:

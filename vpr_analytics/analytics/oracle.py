@@ -80,7 +80,7 @@ def _greedy(packed: np.ndarray, k: int, top: int) -> list[tuple[int, ...]]:
     n = packed.shape[0]
     beam: list[tuple[int, ...]] = [()]
     for _ in range(k):
-        candidates = {}
+        candidates: dict[tuple[int, ...], None] = {}
         for state in beam:
             for t in range(n):
                 if t not in state:

@@ -45,15 +45,7 @@ class SwitchFuseResult:
 
 def _unit_decisions(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig,
                     system: str) -> pl.DataFrame:
-    """query_id, technique (the pick), correct, score for SwitchHit on `techniques`.
-
-    A list of one technique picks it for every query (SwitchHit on one technique is that
-    technique; SPEC 4's invariant), scored by its top-1 score.
-    """
-    if len(techniques) == 1:
-        alone = technique_outcomes(engine, dataset, techniques)
-        return alone.select("query_id", pl.lit(techniques[0]).alias("technique"), "correct", "score",
-                            pl.lit(system).alias("system"))
+    """query_id, technique (the pick), correct, score (its posterior), system: SwitchHit on `techniques`."""
     dec = switchhit_decisions(engine, dataset, list(techniques), config)
     return dec.select(pl.col("query_id").cast(pl.Int32), pl.col("chosen").alias("technique"), "correct",
                       pl.col("posterior").cast(pl.Float64).alias("score"), pl.lit(system).alias("system"))
@@ -78,6 +70,7 @@ def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHi
     for index, unit in enumerate(units):
         if len(unit.techniques) == 1:
             notes.append(f"unit {unit.name} has one technique in this dataset ({unit.techniques[0]}): it picks it always")
+        # a one-technique list is allowed by switchhit_decisions and equals that technique
         dec = _unit_decisions(engine, dataset, list(unit.techniques), config, f"switchhit_{unit.name}")
         picks.append(dec.select(pl.col("query_id").cast(pl.Int32), pl.lit(unit.name).alias("unit"),
                                 pl.lit(index, pl.Int32).alias("unit_index"), "technique"))

@@ -100,6 +100,13 @@ def prepare(engine: Engine, dataset: str, techniques: list[str], config: SwitchH
     training, test = cross_validation_split(folds)
     model = fit_evidence(engine, dataset, techniques, config.evidence_config(), training, test)
     queries = model.queries.rename({"model": "fold"})
+    return ranking_keys(engine, queries, config)
+
+
+def ranking_keys(engine: Engine, queries: pl.DataFrame, config: SwitchHitConfig) -> Prepared:
+    """The ranking keys `config` needs, from the per-query evidence: P(C_AB) per query and
+    ordered pair (ratio by `safe_ratio`), or the training folds' C_BA (needs the views
+    evidence_values and evidence_training that `fit_evidence` registered)."""
     pair_keys = dataset_keys = None
     if config.order == "complementarity" and config.ranking == "query":
         engine.register("switching_query_evidence", queries)

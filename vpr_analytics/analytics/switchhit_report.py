@@ -124,10 +124,10 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
               .join(alone, left_on=["best_member", "query_id"], right_on=["technique", "query_id"]))
     per_run = (paired.group_by("run").agg(
         pl.len().alias("n_queries"),
-        pl.col("correct").sum().alias("n_correct"),
-        pl.first("best_member"), pl.first("member_n_correct").alias("best_member_n_correct"),
-        (pl.col("correct") & ~pl.col("member_correct")).sum().alias("n_first_only"),
-        (~pl.col("correct") & pl.col("member_correct")).sum().alias("n_second_only"),
+        pl.col("correct").sum().cast(pl.Int64).alias("n_correct"),
+        pl.first("best_member"), pl.first("member_n_correct").cast(pl.Int64).alias("best_member_n_correct"),
+        (pl.col("correct") & ~pl.col("member_correct")).sum().cast(pl.Int64).alias("n_first_only"),
+        (~pl.col("correct") & pl.col("member_correct")).sum().cast(pl.Int64).alias("n_second_only"),
         (pl.col("n_switches") > 0).mean().alias("share_switched"),
         pl.col("techniques_run").mean().alias("mean_techniques_run"),
     ).sort("run"))

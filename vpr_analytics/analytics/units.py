@@ -46,7 +46,8 @@ def _line_of(text: str, key: str, *, table: str | None = "units") -> int:
         header = re.match(r"^\[\[?\s*([^\]]+?)\s*\]\]?", line)
         if header:
             current = header.group(1).strip("\"'")
-            if table is None and current.split(".")[0].strip("\"'") == key:
+            parts = [p.strip().strip("\"'") for p in current.split(".")]
+            if parts == ([key] if table is None else [table, key]) or (table is None and parts[0] == key):
                 return n
             continue
         if table is None or current == table:

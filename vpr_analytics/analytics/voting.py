@@ -108,9 +108,9 @@ def scheme_winners(engine: Engine, scheme: str, ballots: pl.DataFrame, top_k: in
     """Winners of one unweighted scheme over the registered profile (or weighted, given vote_weights)."""
     if scheme == "irv":
         return irv_winners(engine, ballots)
-    if scheme in ("borda", "weighted_borda"):
+    if scheme == "weighted_borda":
         return _winners(engine.sql(f"voting/{scheme}", top_k=top_k))
-    if scheme in ("plurality", "condorcet", "contingent", "weighted_plurality"):
+    if scheme in ("plurality", "borda", "condorcet", "contingent", "weighted_plurality"):
         return _winners(engine.sql(f"voting/{scheme}"))
     raise VprError(f"unknown voting scheme {scheme!r}")
 
@@ -184,5 +184,4 @@ def vote_significance(engine: Engine, decisions: pl.DataFrame) -> pl.DataFrame:
     from .significance import mcnemar_pairs
 
     schemes = decisions["scheme"].unique(maintain_order=True).to_list()
-    pairs = mcnemar_pairs(engine, decisions.select(pl.col("scheme").alias("system"), "query_id", "correct"), schemes)
-    return pairs.rename({"first": "first_scheme", "second": "second_scheme"})
+    return mcnemar_pairs(engine, decisions.select(pl.col("scheme").alias("system"), "query_id", "correct"), schemes)

@@ -37,7 +37,8 @@ def complementarity_group(click_ctx: click.Context, dataset: str | None, primari
     """
     if click_ctx.invoked_subcommand is not None:
         return
-    ctx: Context = click_ctx.find_object(Context)
+    ctx = click_ctx.find_object(Context)
+    assert ctx is not None
     if dataset is None:
         raise VprError("vpr complementarity needs --dataset D (or the subcommand `bounds --dataset D1 --dataset D2`)")
     ds = require_dataset(ctx, dataset)

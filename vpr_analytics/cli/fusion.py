@@ -8,14 +8,28 @@ from pathlib import Path
 import click
 import polars as pl
 
+from ..analytics import fusion
+from ..analytics.metrics import system_metrics
+from ..analytics.switchfuse import SUMMARY_COLUMNS, switchfuse, write_switchfuse
+from ..analytics.switchhit import ORDERS, RANKINGS, REFERENCES, SwitchHitConfig
+from ..analytics.units import load_units
+from ..engine import Engine
 from ..errors import VprError
-from .common import Context, dataset_option, emit, format_option, note, pass_ctx, require_dataset, require_techniques
+from .common import (
+    Context,
+    dataset_option,
+    emit,
+    format_option,
+    note,
+    pass_ctx,
+    require_dataset,
+    require_techniques,
+)
+from .switchhit import evidence_options
 
 
-def _metrics_quietly(engine, outcomes: pl.DataFrame) -> pl.DataFrame:
+def _metrics_quietly(engine: Engine, outcomes: pl.DataFrame) -> pl.DataFrame:
     """system_metrics, its undefined-value warnings turned into notes."""
-    from ..analytics.metrics import system_metrics
-
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         frame = system_metrics(engine, outcomes)
@@ -32,8 +46,6 @@ def _metrics_quietly(engine, outcomes: pl.DataFrame) -> pl.DataFrame:
 @pass_ctx
 def fuse_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: str) -> None:
     """Fuse a fixed set of techniques for every query: normalise, sum, argmax (SPEC 5)."""
-    from ..analytics import fusion
-
     ds = require_dataset(ctx, dataset)
     chosen = require_techniques(ctx, ds, techniques)
     if not techniques:
@@ -46,25 +58,20 @@ def fuse_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: s
     emit(row, fmt)
 
 
-def _switchhit_config(**options):
-    from ..analytics.switchhit import SwitchHitConfig
-
-    if not 0 <= options["threshold"] <= 1:
-        raise VprError(f"--threshold must be in [0, 1], got {options['threshold']}")
-    return SwitchHitConfig(**options)
-
-
 @click.command("switchfuse")
 @dataset_option()
 @click.option("--units", "units_file", type=click.Path(path_type=Path), default=None,
               help="TOML file of units (default: the thesis's units, shipped as vpr_analytics/fusion_units.toml).")
-@click.option("--threshold", type=float, default=0.5, show_default=True, help="SwitchHit's posterior threshold theta.")
-@click.option("--folds", type=int, default=4, show_default=True, help="Cross-validation folds.")
-@click.option("--fold-order", type=click.Choice(["contiguous", "interleaved", "random"]), default="contiguous",
-              show_default=True, help="How queries are assigned to folds.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random fold order.")
-@click.option("--unit-order", type=click.Choice(["complementarity", "sequential"]), default="complementarity",
-              show_default=True, help="How a unit picks: SwitchHit's ranking, or the thesis's Algorithm 1 (list order).")
+@click.option("--threshold", type=float, default=0.5, show_default=True,
+              help="SwitchHit accepts a match if its posterior > theta.")
+@click.option("--folds", type=int, default=4, show_default=True, help="Cross-validation folds K.")
+@evidence_options
+@click.option("--ranking", type=click.Choice(RANKINGS), default="query", show_default=True,
+              help="SwitchHit's ranking of alternatives: query-level P(C_AB), or the training folds' C_BA.")
+@click.option("--reference", type=click.Choice(REFERENCES), default="primary", show_default=True,
+              help="A in P(C_AB): the primary, or the current technique.")
+@click.option("--unit-order", type=click.Choice(ORDERS), default="complementarity", show_default=True,
+              help="How a unit picks: SwitchHit's ranking, or sequential (the thesis's Algorithm 1, list order).")
 @click.option("--mpf-size", type=int, default=3, show_default=True, help="How many techniques MPF fuses.")
 @click.option("--decisions", is_flag=True, help="Print the per-query table instead of the summary.")
 @click.option("--rescue", is_flag=True, help="Print the rescue analysis (thesis fig. 5.9) instead of the summary.")
@@ -72,24 +79,24 @@ def _switchhit_config(**options):
 @format_option
 @pass_ctx
 def switchfuse_command(ctx: Context, dataset: str, units_file: Path | None, threshold: float, folds: int,
-                       fold_order: str, seed: int, unit_order: str, mpf_size: int, decisions: bool, rescue: bool,
-                       list_queries: bool, fmt: str) -> None:
+                       bins: int, likelihood: str, alpha: float, calibration: str, evidence: str, fold_order: str,
+                       seed: int, ranking: str, reference: str, unit_order: str, mpf_size: int, decisions: bool,
+                       rescue: bool, list_queries: bool, fmt: str) -> None:
     """SwitchFuse: each unit picks a technique per query by SwitchHit; the picks are fused (SPEC 5).
 
     Prints one row per system: switchfuse, switchhit_<unit>, switchhit_union, mpf, fuse_all
     and each technique of the units. Results are written to the lake's switchfuse_* tables.
     """
-    from ..analytics.fusion import rescue_counts
-    from ..analytics.switchfuse import SUMMARY_COLUMNS, switchfuse, write_switchfuse
-    from ..analytics.units import load_units
-
     if decisions and rescue:
         raise VprError("give either --decisions or --rescue, not both")
     if list_queries and not rescue:
         raise VprError("--list goes with --rescue")
     ds = require_dataset(ctx, dataset)
     units, source = load_units(units_file)
-    config = _switchhit_config(threshold=threshold, folds=folds, fold_order=fold_order, seed=seed, order=unit_order)
+    config = SwitchHitConfig(threshold=threshold, folds=folds, fold_order=fold_order, seed=seed, bins=bins,
+                             likelihood=likelihood, alpha=alpha, calibration=calibration, evidence=evidence,
+                             ranking=ranking, reference=reference, order=unit_order)
+    config.validate()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = switchfuse(ctx.engine, ds, units, config, mpf_size=mpf_size, source=source)
@@ -106,7 +113,7 @@ def switchfuse_command(ctx: Context, dataset: str, units_file: Path | None, thre
                           "n_selected_correct", "fused_ref_id", "fused_correct"))
         emit(listed, fmt)
     elif rescue:
-        emit(rescue_counts(result.rescue), fmt)
+        emit(fusion.rescue_counts(result.rescue), fmt)
     else:
         emit(result.summary.select(SUMMARY_COLUMNS), fmt)
 

@@ -9,7 +9,14 @@ import click
 from ..errors import VprError
 from ..ingest.core import IngestReport, TechniqueMatrix, ingest
 from ..ingest.ground_truth import GroundTruth
-from ..ingest.readers import GT_LAYOUTS, finite_or_error, read_descriptors, read_ground_truth, read_matrix, to_similarity
+from ..ingest.readers import (
+    GT_LAYOUTS,
+    finite_or_error,
+    read_descriptors,
+    read_ground_truth,
+    read_matrix,
+    to_similarity,
+)
 from .common import Context, note, pass_ctx
 
 PathArg = click.Path(path_type=Path)

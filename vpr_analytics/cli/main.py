@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "vpr_analytics.cli.significance",
     "vpr_analytics.cli.fusion",
     "vpr_analytics.cli.switchhit",
+    "vpr_analytics.cli.images",
 ]
 
 

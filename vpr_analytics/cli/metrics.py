@@ -17,7 +17,16 @@ from ..analytics.metrics import (
     technique_outcomes,
 )
 from ..results import write_result
-from .common import Context, dataset_option, emit, format_option, note, pass_ctx, require_dataset, require_techniques
+from .common import (
+    Context,
+    dataset_option,
+    emit,
+    format_option,
+    note,
+    pass_ctx,
+    require_dataset,
+    require_techniques,
+)
 
 recall_base_option = click.option(
     "--recall-base", type=click.Choice(RECALL_BASES), default="all", show_default=True,

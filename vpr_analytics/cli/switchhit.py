@@ -18,7 +18,16 @@ from ..analytics.switchhit_report import (
     switchhit_summary,
 )
 from ..errors import VprError
-from .common import Context, dataset_option, emit, format_option, note, pass_ctx, require_dataset, require_techniques
+from .common import (
+    Context,
+    dataset_option,
+    emit,
+    format_option,
+    note,
+    pass_ctx,
+    require_dataset,
+    require_techniques,
+)
 
 
 def evidence_options(f: Any) -> Any:

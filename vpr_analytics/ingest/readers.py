@@ -10,6 +10,7 @@ import csv
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
 from ..errors import VprError
 from .ground_truth import GroundTruth
@@ -142,7 +143,6 @@ def _csv_matrix(path: Path) -> np.ndarray:
 
 
 def _parquet_matrix(path: Path) -> np.ndarray:
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
     try:
@@ -162,11 +162,11 @@ def _parquet_matrix(path: Path) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _long_to_matrix(table: object, path: Path) -> np.ndarray:
+def _long_to_matrix(table: pa.Table, path: Path) -> np.ndarray:
     """Pivot (query_id, ref_id, similarity) rows into a full Q x R matrix; every pair exactly once."""
-    q = np.asarray(table.column("query_id").to_numpy(zero_copy_only=False))  # type: ignore[attr-defined]
-    r = np.asarray(table.column("ref_id").to_numpy(zero_copy_only=False))  # type: ignore[attr-defined]
-    s = np.asarray(table.column("similarity").to_numpy(zero_copy_only=False), dtype=np.float64)  # type: ignore[attr-defined]
+    q = np.asarray(table.column("query_id").to_numpy())
+    r = np.asarray(table.column("ref_id").to_numpy())
+    s = np.asarray(table.column("similarity").to_numpy(), dtype=np.float64)
     if q.size == 0:
         raise VprError(f"{path}: the score table is empty")
     for name, ids in (("query_id", q), ("ref_id", r)):
@@ -189,18 +189,15 @@ def vprbench_ground_truth(array: np.ndarray, n_refs: int, source: str) -> Ground
     a = np.asarray(array, dtype=object)
     if a.ndim != 2 or a.shape[1] != 2 or a.shape[0] == 0:
         raise VprError(f"{source}: a VPR-Bench ground truth is a Q x 2 array [query_id, [ref ids]], got shape {a.shape}")
-    qs, rs = [], []
-    for i, (qid, refs) in enumerate(a):
-        ids = np.asarray(refs if refs is not None else [], dtype=object).reshape(-1)
-        try:
-            q = _integer(qid)
-            r = [_integer(x) for x in ids]
-        except (TypeError, ValueError):
-            raise VprError(f"{source}: row {i} is not [query_id, [integer ref ids]]: {qid!r}, {refs!r}") from None
-        qs.extend([q] * len(r))
-        rs.extend(r)
-    return GroundTruth.from_pairs(np.asarray(qs, np.int64), np.asarray(rs, np.int64), a.shape[0], n_refs,
-                                  kind="vprbench_npy", source=source)
+    try:
+        rows = [[_integer(x) for x in np.asarray(refs if refs is not None else [], dtype=object).reshape(-1)]
+                for refs in a[:, 1]]
+        qids = [_integer(q) for q in a[:, 0]]
+    except (TypeError, ValueError):
+        raise VprError(f"{source}: rows must be [integer query_id, [integer ref ids]]") from None
+    q = np.repeat(np.asarray(qids, np.int64), [len(r) for r in rows])
+    r = np.asarray([x for row in rows for x in row], np.int64)
+    return GroundTruth.from_pairs(q, r, a.shape[0], n_refs, kind="vprbench_npy", source=source)
 
 
 def _integer(x: object) -> int:

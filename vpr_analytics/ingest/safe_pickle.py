@@ -49,8 +49,8 @@ _BUILTINS = ("list", "dict", "tuple", "set", "frozenset", "bytearray", "bytes", 
 ALLOWED: dict[tuple[str, str], Any] = {
     ("numpy", "ndarray"): np.ndarray,
     ("numpy", "dtype"): np.dtype,
-    ("numpy.core.numeric", "_frombuffer"): _numeric._frombuffer,
-    ("numpy._core.numeric", "_frombuffer"): _numeric._frombuffer,
+    ("numpy.core.numeric", "_frombuffer"): _numeric._frombuffer,  # type: ignore[attr-defined]
+    ("numpy._core.numeric", "_frombuffer"): _numeric._frombuffer,  # type: ignore[attr-defined]
     ("_codecs", "encode"): _codecs_encode,
     **{(mod, name): obj for name, obj in _ARRAY_GLOBALS.items()
        for mod in ("numpy.core.multiarray", "numpy._core.multiarray")},
@@ -85,10 +85,10 @@ def _read(fh: IO[bytes], source: str) -> np.ndarray:
         version = npformat.read_magic(fh)
         if version == (1, 0):
             shape, fortran, dtype = npformat.read_array_header_1_0(fh)
-        elif version == (2, 0):
+        elif version in ((2, 0), (3, 0)):  # 3.0 differs only by a UTF-8 header (field names are ASCII)
             shape, fortran, dtype = npformat.read_array_header_2_0(fh)
         else:
-            shape, fortran, dtype = npformat._read_array_header(fh, version)  # type: ignore[attr-defined]
+            raise ValueError(f"unsupported .npy format version {version[0]}.{version[1]}")
     except (ValueError, EOFError, OSError, SyntaxError) as exc:
         raise VprError(f"{source}: not a readable .npy file ({exc})") from None
     if not dtype.hasobject:

@@ -49,8 +49,8 @@ def technique_folders(matches: Path) -> dict[str, Path]:
     return out
 
 
-def read_precomputed(path: Path, technique: str) -> tuple[TechniqueMatrix, np.ndarray]:
-    """One technique's matrix and provenance, and the top-1 ref ids the file stores."""
+def read_precomputed(path: Path, technique: str) -> tuple[TechniqueMatrix, np.ndarray, np.ndarray]:
+    """One technique's matrix and provenance, and the top-1 ref ids and query ids the file stores."""
     data = load_npy(path)
     if not data.dtype.hasobject or data.shape != (6,):
         raise VprError(f"{path}: expected VPR-Bench's 6-element object array (query ids, top-1 ids, top-1 "
@@ -58,6 +58,7 @@ def read_precomputed(path: Path, technique: str) -> tuple[TechniqueMatrix, np.nd
     try:
         sim = np.asarray(data[3], dtype=np.float64)
         top1 = np.asarray(data[1], dtype=np.float64).reshape(-1)
+        query_ids = np.asarray(data[0], dtype=np.float64).reshape(-1)
         encode, match = float(data[4]), float(data[5])
     except (TypeError, ValueError) as exc:
         raise VprError(f"{path}: element is not numeric as VPR-Bench stores it ({exc})") from None
@@ -66,7 +67,7 @@ def read_precomputed(path: Path, technique: str) -> tuple[TechniqueMatrix, np.nd
     matrix = TechniqueMatrix(technique, sim, source=str(path), descriptor=DESCRIPTOR,
                              encode_seconds=encode, match_seconds=match,
                              params={"vprbench_folder": path.parent.name})
-    return matrix, top1
+    return matrix, top1, query_ids
 
 
 def top1_disagreements(sim: np.ndarray, stored_top1: np.ndarray) -> int:
@@ -114,7 +115,9 @@ def ingest_vprbench(
     notes: list[str] = []
     matrices = []
     for tid in chosen:
-        matrix, top1 = read_precomputed(available[tid] / MATCHES_FILE, tid)
+        matrix, top1, query_ids = read_precomputed(available[tid] / MATCHES_FILE, tid)
+        if not np.array_equal(query_ids, np.arange(matrix.similarity.shape[0])):
+            notes.append(f"{tid}: stored query ids are not 0..Q-1 in order; rows are taken as queries 0..Q-1")
         bad = top1_disagreements(matrix.similarity, top1)
         if bad:
             notes.append(f"{tid}: stored top-1 ids disagree with the matrix argmax on {bad} of "

@@ -33,22 +33,24 @@ def chart_names() -> list[str]:
     return [name for name, e in registry().items() if e.kind == "chart"]
 
 
-def _run(entry: Entry, data: ReportData, datasets: list[str]) -> ChartItem | TableItem | None:
+def _run(entry: Entry, data: ReportData, datasets: list[str]) -> list[ChartItem | TableItem]:
+    """The entry's items for `datasets`: a builder returns None (inputs absent), one chart (or
+    a table's (title, frame[, note])), or a list of them (e.g. one per SwitchHit run)."""
     with warnings.catch_warnings():  # undefined metrics (NaN) show as such; the CLI notes them elsewhere
         warnings.simplefilter("ignore")
         built = entry.build(data, datasets)
     if built is None:
-        return None
+        return []
+    many = built if isinstance(built, list) else [built]
     if entry.kind == "table":
-        title, frame = built
-        return TableItem(entry.name, datasets, title, frame)
-    return ChartItem(entry.name, datasets, built)
+        return [TableItem(entry.name, datasets, *t) for t in many]
+    return [ChartItem(entry.name, datasets, c) for c in many]
 
 
 def build_entry(entry: Entry, data: ReportData) -> list[ChartItem | TableItem]:
-    """The items of one entry: one per dataset (per-dataset entries) or one for all."""
+    """The items of one entry: for each dataset (per-dataset entries) or once for all."""
     groups = [[ds] for ds in data.datasets] if entry.per_dataset else [data.datasets]
-    return [item for item in (_run(entry, data, g) for g in groups) if item is not None]
+    return [item for g in groups for item in _run(entry, data, g)]
 
 
 def build_sections(data: ReportData) -> list[Section]:

@@ -8,14 +8,14 @@ from __future__ import annotations
 import altair as alt
 import polars as pl
 
-from .marks import CORRECT_COLORS, HEIGHT, WIDTH, encode_tooltip, thin_curves, titled
+from .marks import CORRECT_COLORS, HEIGHT, WIDTH, compact, encode_tooltip, thin_curves, titled
 
 
 def pr_curves(points: pl.DataFrame, title: str, note: str | None = None) -> alt.Chart:
     """Precision-recall curves, one line per system (columns system, recall, precision, threshold)."""
     shown, thin_note = thin_curves(points, "system", ["recall", "precision"])
     return (
-        alt.Chart(shown)
+        alt.Chart(compact(shown))
         .mark_line(interpolate="step-after", point=False, strokeWidth=1.6)
         .encode(
             x=alt.X("recall:Q", title="Recall", scale=alt.Scale(domain=[0, 1])),
@@ -36,7 +36,7 @@ def correct_counts(summary: pl.DataFrame, title: str, highlight: list[str] | Non
     highlight = highlight or []
     frame = summary.with_columns(pl.col("system").is_in(highlight).alias("ensemble"))
     return (
-        alt.Chart(frame)
+        alt.Chart(compact(frame))
         .mark_bar()
         .encode(
             x=alt.X("n_correct:Q", title="Correct queries"),
@@ -53,7 +53,7 @@ def correct_counts(summary: pl.DataFrame, title: str, highlight: list[str] | Non
 def share_chosen(summary: pl.DataFrame, title: str, note: str | None = None) -> alt.Chart:
     """Share of queries answered by each technique (columns system, share_chosen)."""
     return (
-        alt.Chart(summary)
+        alt.Chart(compact(summary))
         .mark_bar()
         .encode(
             x=alt.X("share_chosen:Q", title="Share of queries answered", axis=alt.Axis(format="%")),
@@ -76,7 +76,8 @@ def heatmap(frame: pl.DataFrame, *, row: str, col: str, value: str, title: str, 
     dark = f"abs(datum['{value}']) > {0.66 * top}" if diverging else f"datum['{value}'] > {0.66 * top}"
     tips = encode_tooltip((row, "nominal", row_title), (col, "nominal", col_title),
                           (value, "quantitative", value_title, fmt), *(extra_tooltip or []))
-    base = alt.Chart(frame).encode(
+    keep = list(dict.fromkeys([row, col, value, *(t[0] for t in extra_tooltip or [])]))
+    base = alt.Chart(compact(frame.select(keep))).encode(
         x=alt.X(f"{col}:N", title=col_title, axis=alt.Axis(labelAngle=-40)),
         y=alt.Y(f"{row}:N", title=row_title),
     )
@@ -95,7 +96,7 @@ def grouped_bars(frame: pl.DataFrame, *, facet: str, x: str, offset: str, value:
                  note: str | None = None, columns: int = 3) -> alt.FacetChart:
     """Bars of `value` per `x`, grouped by `offset` (e.g. dataset), one panel per `facet` value."""
     return (
-        alt.Chart(frame)
+        alt.Chart(compact(frame))
         .mark_bar()
         .encode(
             x=alt.X(f"{x}:N", title=x_title, axis=alt.Axis(labelAngle=-40)),
@@ -107,7 +108,7 @@ def grouped_bars(frame: pl.DataFrame, *, facet: str, x: str, offset: str, value:
         )
         .properties(width=220, height=150)
         .facet(facet=alt.Facet(f"{facet}:N", title=facet_title), columns=columns)
-        .resolve_scale(x="independent")
+        .resolve_scale(x="independent", xOffset="independent")
         .properties(title=titled(title, note))
     )
 
@@ -117,7 +118,7 @@ def subset_gains(frame: pl.DataFrame, title: str, note: str | None = None) -> al
     height is the subset's oracle accuracy (columns size, subset, technique, gain, step,
     oracle_accuracy, method)."""
     return (
-        alt.Chart(frame)
+        alt.Chart(compact(frame))
         .mark_bar()
         .encode(
             x=alt.X("size:O", title="Subset size k"),
@@ -137,7 +138,7 @@ def rescue_counts(frame: pl.DataFrame, title: str, note: str | None = None) -> a
     """Queries the fusion rescued (every selected technique wrong, fusion right) and the reverse
     (columns kind, n_queries)."""
     return (
-        alt.Chart(frame)
+        alt.Chart(compact(frame))
         .mark_bar()
         .encode(
             x=alt.X("n_queries:Q", title="Queries"),
@@ -153,7 +154,7 @@ def correct_strip(frame: pl.DataFrame, *, x: str, x_title: str, y: str, y_title:
                   note: str | None = None) -> alt.Chart:
     """One tick per item along `x` at its `y` category, coloured by `correct` (switching pattern)."""
     return (
-        alt.Chart(frame)
+        alt.Chart(compact(frame))
         .mark_tick(thickness=2, size=14)
         .encode(
             x=alt.X(f"{x}:Q", title=x_title),
@@ -170,7 +171,7 @@ def block_strip(frame: pl.DataFrame, *, y_title: str, title: str, note: str) -> 
     """Aggregated switching pattern: per block of queries (block_start, block_end) and technique,
     the share of the block's queries it answered (columns block_start, block_end, chosen, share, n)."""
     return (
-        alt.Chart(frame)
+        alt.Chart(compact(frame))
         .mark_rect()
         .encode(
             x=alt.X("block_start:Q", title="Query id (block start)"),

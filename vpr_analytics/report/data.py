@@ -6,6 +6,9 @@ library (e.g. for PR curve points of stored per-query outcomes).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import polars as pl
 
 from ..engine import Engine
@@ -23,6 +26,13 @@ class ReportData:
         self.datasets = datasets
         self.selected = techniques
         self._cache: dict[tuple[str, str], pl.DataFrame] = {}
+        self._memo: dict[tuple[Any, ...], Any] = {}
+
+    def memo(self, key: tuple[Any, ...], call: Callable[[], Any]) -> Any:
+        """`call()` once per report for `key` (several charts show one library result)."""
+        if key not in self._memo:
+            self._memo[key] = call()
+        return self._memo[key]
 
     def techniques(self, dataset: str) -> list[str]:
         """The dataset's techniques in the lake, restricted to the report's --techniques."""

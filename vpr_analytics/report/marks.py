@@ -13,6 +13,8 @@ import numpy as np
 import polars as pl
 
 MAX_MARKS = 5000
+CURVE_POINTS = 200  # points per curve: about what a 420-pixel-wide line can show
+SIG_FIGS = 5  # floats are shown rounded to this many significant digits, which keeps specs small
 WIDTH = 420
 HEIGHT = 280
 CORRECT_COLORS = alt.Scale(domain=[True, False], range=["#2a9d55", "#d1495b"])
@@ -24,17 +26,24 @@ def titled(text: str, *notes: str | None) -> alt.TitleParams:
     return alt.TitleParams(text=text, subtitle=lines if lines else alt.Undefined, anchor="start")
 
 
-def thin_curves(frame: pl.DataFrame, group: str, order: list[str], max_rows: int = MAX_MARKS) -> tuple[pl.DataFrame, str | None]:
-    """Keep at most `max_rows` rows over all groups of a curve frame, evenly along `order`.
+def compact(frame: pl.DataFrame) -> pl.DataFrame:
+    """Float columns rounded to SIG_FIGS significant digits (display only), NaN as null."""
+    floats = [c for c, t in frame.schema.items() if t.is_float()]
+    return frame.with_columns(pl.col(c).fill_nan(None).round_sig_figs(SIG_FIGS) for c in floats) if floats else frame
+
+
+def thin_curves(frame: pl.DataFrame, group: str, order: list[str], per_curve: int = CURVE_POINTS,
+                max_rows: int = MAX_MARKS) -> tuple[pl.DataFrame, str | None]:
+    """Keep at most `per_curve` points per group (and `max_rows` in all), evenly along `order`.
 
     Each group keeps its first and last point and evenly spaced points in between (ranks
     along `order`), so a curve keeps its shape. Returns the frame and a note for the
     subtitle when points were dropped (None otherwise).
     """
-    if frame.height <= max_rows:
-        return frame, None
     n_groups = max(frame[group].n_unique(), 1)
-    per_group = max(max_rows // n_groups, 2)
+    per_group = max(min(per_curve, max_rows // n_groups), 2)
+    if frame.is_empty() or frame.group_by(group).len()["len"].max() <= per_group:  # type: ignore[operator]
+        return frame, None
     parts = []
     for part in frame.sort([group, *order]).partition_by(group, maintain_order=True):
         keep = np.unique(np.round(np.linspace(0, part.height - 1, min(per_group, part.height))).astype(np.int64))

@@ -1,6 +1,6 @@
 """The report as one self-contained HTML file that opens offline.
 
-No script, style, font or image is fetched: the Vega runtime is inlined once, each chart is a
+No script, style, font or image is fetched: the Vega-Embed runtime is inlined once, each chart is a
 precompiled Vega spec in one JSON block, and a Content-Security-Policy (`default-src 'none'`)
 forbids the page any network request. Charts render as SVG with a small tooltip handler.
 """
@@ -69,12 +69,9 @@ BOOT = r"""
   var failures = 0;
   var jobs = Object.keys(specs).map(function (id) {
     var el = document.querySelector('#' + id + ' .vega');
-    try {
-      var view = new vega.View(vega.parse(specs[id]), {renderer: 'svg', container: el, hover: true});
-      view.tooltip(tooltip);
-      return view.runAsync().then(function () { el.setAttribute('data-rendered', 'yes'); })
-        .catch(function (e) { failures++; console.error('chart ' + id + ': ' + e); });
-    } catch (e) { failures++; console.error('chart ' + id + ': ' + e); return Promise.resolve(); }
+    return vegaEmbed(el, specs[id], {mode: 'vega', renderer: 'svg', actions: false, tooltip: tooltip})
+      .then(function () { el.setAttribute('data-rendered', 'yes'); })
+      .catch(function (e) { failures++; console.error('chart ' + id + ': ' + e); });
   });
   Promise.all(jobs).then(function () { document.body.setAttribute('data-charts', failures ? 'error' : 'done'); });
 })();

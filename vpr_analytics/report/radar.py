@@ -12,7 +12,7 @@ import math
 import altair as alt
 import polars as pl
 
-from .marks import encode_tooltip, titled
+from .marks import compact, encode_tooltip, titled
 
 RINGS = (0.25, 0.5, 0.75, 1.0)
 LABEL_RADIUS = 1.18
@@ -83,7 +83,7 @@ def radar(geometry: pl.DataFrame, *, title: str, panel_title: str, axis_title: s
     points = base.transform_filter(f"datum.kind == '{SERIES}'").mark_point(filled=True, size=30).encode(
         color=alt.Color("series:N", title=series_title), tooltip=tips)
     return (
-        alt.layer(grid, lines, points, labels, data=geometry)
+        alt.layer(grid, lines, points, labels, data=compact(geometry))
         .properties(width=size, height=size)
         .facet(facet=alt.Facet("panel:N", title=panel_title), columns=columns)
         .properties(title=titled(title, note))

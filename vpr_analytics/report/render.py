@@ -1,8 +1,9 @@
 """Turning altair charts into what a page or a file holds, offline, with vl-convert.
 
-The report page inlines Vega's runtime once (`vega_runtime`, about 0.58 MB, no Vega-Lite
-compiler: every chart is compiled to a Vega spec here, at build time) and one Vega spec per
-chart. Single charts export to SVG, PNG or the same offline HTML page.
+The report page inlines the Vega runtime once (`vega_runtime`: Vega, Vega-Lite and Vega-Embed,
+about 0.9 MB; vl-convert's bundle of Vega alone comes out empty, so the full one is used) and
+one Vega spec per chart, compiled from Vega-Lite here at build time so compile errors surface
+in Python and the page only renders. Single charts export to SVG, PNG or the same page.
 """
 
 from __future__ import annotations
@@ -40,8 +41,8 @@ def to_vega(chart: Any) -> dict[str, Any]:
 
 @cache
 def vega_runtime() -> str:
-    """Vega's JavaScript runtime as one inline script body, defining `window.vega`."""
-    return vl_convert.javascript_bundle("window.vega = vega;")
+    """Vega-Embed (with Vega and Vega-Lite) as one inline script body, defining `window.vegaEmbed`."""
+    return vl_convert.javascript_bundle("window.vegaEmbed = vegaEmbed;")
 
 
 def json_for_script(value: Any) -> str:
