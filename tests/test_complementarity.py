@@ -298,3 +298,20 @@ def test_cli_errors_are_one_line(toy_lake, capsys, args, message):
     assert exit_info.value.code == 1
     err = capsys.readouterr().err
     assert err.startswith("Error: ") and message in err and "Traceback" not in err
+
+
+def test_bounds_leave_out_undefined_values(tmp_path):
+    # d1: a never wrong -> C(b, a) is NaN there; d2: a wrong on q1, q2, b right on q1 only -> C = 1/2
+    # bounds of (a, b) use d2 alone: lower = median = upper = 0.5, n_datasets = 2
+    both = np.array([[1, 1], [1, 0]], dtype=bool)
+    write_outcomes(tmp_path, "d1", both, np.zeros((2, 2), np.int32), ["a", "b"])
+    second = np.array([[1, 0], [0, 1], [0, 0]], dtype=bool)
+    write_outcomes(tmp_path, "d2", second, np.zeros((3, 2), np.int32), ["a", "b"])
+    with Engine(tmp_path) as eng:
+        result = comp.bounds(eng, ["d1", "d2"])
+    row = result.table.filter(pl.col("primary") == "a").row(0, named=True)
+    assert (row["n_datasets"], row["n_defined"], row["lower"], row["median"], row["upper"]) == (2, 1, 0.5, 0.5, 0.5)
+    assert result.undefined.rows() == [("a", "b", ["d1"])]
+    # (b, a): d1: b wrong on q1, a right -> 1; d2: b wrong on q0, q2, a right on q0 -> 1/2; median 0.75
+    row = result.table.filter(pl.col("primary") == "b").row(0, named=True)
+    assert (row["lower"], row["median"], row["upper"]) == (0.5, 0.75, 1.0)

@@ -129,7 +129,7 @@ def render_page(sections: list[Section], prov: Provenance, *, title: str = "VPR 
             if isinstance(item, ChartItem):
                 cid = f"chart-{len(specs) + 1}"
                 specs[cid] = to_vega(item.chart)
-                label = f"{item.name} ({', '.join(item.datasets)})"
+                label = item.name + (f" ({', '.join(item.datasets)})" if item.datasets else "")
                 blocks.append(f"<figure class='chart' id='{cid}' data-name='{html.escape(item.name)}'>"
                               f"<div class='vega'></div><figcaption>{html.escape(label)}</figcaption></figure>")
             else:
@@ -147,3 +147,15 @@ def render_page(sections: list[Section], prov: Provenance, *, title: str = "VPR 
         f"<script type='application/json' id='vega-specs'>{json_for_script(specs)}</script>"
         f"<script>{vega_runtime()}</script><script>{BOOT}</script></body></html>"
     )
+
+
+def single_chart_page(chart: Any, title: str) -> str:
+    """One chart as an offline HTML page (what `vpr chart NAME --out FILE.html` writes)."""
+    from datetime import UTC, datetime
+
+    from .. import __version__
+
+    section = Section("chart", title, "", [ChartItem(title, [], chart)])
+    prov = Provenance(version=__version__, lake="", generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
+                      datasets=[])
+    return render_page([section], prov, title=title)
