@@ -78,6 +78,7 @@ def switchfuse_cases(draw):
     return matrices, gt, units, config, draw(st.integers(1, 3))
 
 
+@pytest.mark.filterwarnings("ignore::vpr_analytics.analytics.metrics.UndefinedMetricWarning")
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(switchfuse_cases())
 def test_switchfuse_matches_references(case):

@@ -9,6 +9,8 @@ Weighted schemes and adaptive scheme selection (beyond the thesis) live in `voti
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -16,6 +18,8 @@ import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
+from ..lake import Lake
+from ..results import write_result
 
 THESIS_SCHEMES = ("plurality", "borda", "condorcet", "contingent", "irv")
 EXTRA_SCHEMES = ("weighted_plurality", "weighted_borda", "adaptive")
@@ -185,3 +189,26 @@ def vote_significance(engine: Engine, decisions: pl.DataFrame) -> pl.DataFrame:
 
     schemes = decisions["scheme"].unique(maintain_order=True).to_list()
     return mcnemar_pairs(engine, decisions.select(pl.col("scheme").alias("system"), "query_id", "correct"), schemes)
+
+
+def run_id(voters: Sequence[str], config: VoteConfig) -> str:
+    """A stable id of a vote's voters and settings: v<voters>-k<K>-<10 hex digits>."""
+    text = json.dumps({"techniques": list(voters), "top_k": config.top_k, "folds": config.folds,
+                       "fold_order": config.fold_order, "seed": config.seed}, sort_keys=True)
+    return f"v{len(voters)}-k{config.top_k}-{hashlib.sha1(text.encode()).hexdigest()[:10]}"
+
+
+def write_vote(lake: Lake, dataset: str, voters: Sequence[str], config: VoteConfig, summary: pl.DataFrame,
+               decisions: pl.DataFrame, *, wait: bool = True) -> str:
+    """Store the summary and decisions in vote_summary / vote_decisions, one partition per scheme."""
+    run = run_id(voters, config)
+    keys = [pl.lit(dataset).alias("dataset"), pl.lit(run).alias("run")]
+    rows = summary.with_columns(*keys, pl.lit(list(voters), pl.List(pl.String)).alias("techniques"),
+                                pl.lit(config.folds, pl.Int32).alias("folds"))
+    per_query = decisions.with_columns(*keys)
+    for scheme in summary["scheme"].to_list():
+        write_result(lake, "vote_summary", rows.filter(pl.col("scheme") == scheme), wait=wait,
+                     dataset=dataset, run=run, scheme=scheme)
+        write_result(lake, "vote_decisions", per_query.filter(pl.col("scheme") == scheme), wait=wait,
+                     dataset=dataset, run=run, scheme=scheme)
+    return run

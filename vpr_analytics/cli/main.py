@@ -28,6 +28,7 @@ COMMAND_MODULES = [
     "vpr_analytics.cli.switchhit",
     "vpr_analytics.cli.images",
     "vpr_analytics.cli.report",
+    "vpr_analytics.cli.voting",
 ]
 
 

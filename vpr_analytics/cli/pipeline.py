@@ -156,6 +156,13 @@ def run_steps(lake_root: Path, steps: list[Step], echo: Callable[[str], None]) -
     return skipped
 
 
+def run_analyses(lake_root: Path, dataset: str, techniques: list[str] | None = None,
+                 switchhit: list[str] | None = None, echo: Callable[[str], None] = lambda text: None) -> list[str]:
+    """Every analysis of a dataset already in the lake; the names of the steps skipped."""
+    known = Lake(lake_root).partition_values("techniques", "technique", dataset=dataset)
+    return run_steps(lake_root, analysis_steps(lake_root, dataset, techniques or known, switchhit), echo)
+
+
 @click.command("pipeline")
 @click.option("--dataset", "-d", "name", required=True, help="Dataset name (lake id, VPR-Bench or registry name).")
 @click.option("--data-dir", type=click.Path(path_type=Path), default=Path("data/raw"), show_default=True,
@@ -189,9 +196,8 @@ def pipeline_command(ctx: Context, name: str, data_dir: Path, out: Path | None, 
     missing = [t for t in wanted if t not in known]
     if missing:
         raise VprError(f"dataset {ds} has no technique {missing[0]!r}; it has: {', '.join(known)}")
-    chosen = wanted or known
     combo = [slugify(t.strip(), "technique") for t in switchhit.split(",")] if switchhit else None
-    run_steps(ctx.lake_root, analysis_steps(ctx.lake_root, ds, chosen, combo), echo)
+    run_analyses(ctx.lake_root, ds, wanted or known, combo, echo)
     target = out or Path("reports") / f"{ds}.html"
     with Engine(ctx.lake_root) as engine:
         result = write_report(engine, lake, [ds], target, techniques=wanted or None)

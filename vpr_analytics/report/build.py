@@ -10,8 +10,6 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-import altair as alt
-
 from .. import __version__
 from ..engine import Engine
 from ..errors import VprError

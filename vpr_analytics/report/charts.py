@@ -34,14 +34,15 @@ def correct_counts(summary: pl.DataFrame, title: str, highlight: list[str] | Non
                    note: str | None = None) -> alt.Chart:
     """Bars of correct queries per system (columns system, n_correct, accuracy), `highlight` in colour."""
     highlight = highlight or []
-    frame = summary.with_columns(pl.col("system").is_in(highlight).alias("ensemble"))
+    frame = summary.with_columns(
+        pl.when(pl.col("system").is_in(highlight)).then(pl.lit("ensemble")).otherwise(pl.lit("technique")).alias("kind"))
     return (
         alt.Chart(compact(frame))
         .mark_bar()
         .encode(
             x=alt.X("n_correct:Q", title="Correct queries"),
             y=alt.Y("system:N", title="System", sort="-x"),
-            color=alt.Color("ensemble:N", title="Ensemble", scale=alt.Scale(domain=[True, False],
+            color=alt.Color("kind:N", title="System", scale=alt.Scale(domain=["ensemble", "technique"],
                             range=["#e07a1f", "#6c8ebf"])),
             tooltip=encode_tooltip(("system", "nominal", "System"), ("n_correct", "quantitative", "Correct"),
                                    ("accuracy", "quantitative", "Accuracy", ".3f")),
@@ -121,7 +122,7 @@ def subset_gains(frame: pl.DataFrame, title: str, note: str | None = None) -> al
         alt.Chart(compact(frame))
         .mark_bar()
         .encode(
-            x=alt.X("size:O", title="Subset size k"),
+            x=alt.X("size:O", title="Subset size k", axis=alt.Axis(labelAngle=0)),
             y=alt.Y("gain:Q", title="Oracle accuracy (stacked gains)", stack="zero", scale=alt.Scale(domain=[0, 1])),
             color=alt.Color("technique:N", title="Member"),
             order=alt.Order("step:Q"),

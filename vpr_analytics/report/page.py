@@ -42,6 +42,7 @@ table.data thead th{background:#f0f3f6;position:sticky;top:0}
 .vtip{position:fixed;display:none;pointer-events:none;background:rgba(255,255,255,.97);border:1px solid #999;
  border-radius:3px;padding:4px 6px;font-size:12px;z-index:10;box-shadow:0 2px 6px rgba(0,0,0,.2)}
 .vtip th{text-align:right;color:#555;padding-right:6px;font-weight:normal}.vtip td{font-weight:bold}
+p.note{font-size:12px;color:#555;max-width:70em}
 footer{padding:10px 28px;font-size:12px;color:#666}
 """
 

@@ -38,6 +38,6 @@ def pr_curves(data: ReportData, datasets: list[str]):  # noqa: ANN201 - an altai
 
 
 ENTRIES = [
-    Entry("metrics-table", "techniques", "SPEC 1 metrics per technique", metrics_table, kind="table"),
     Entry("pr-curves", "techniques", "PR curve of each technique", pr_curves),
+    Entry("metrics-table", "techniques", "SPEC 1 metrics per technique", metrics_table, kind="table"),
 ]
