@@ -173,12 +173,12 @@ def test_harness_sees_a_request_leaving(browser: DevTools, tmp_path: Path) -> No
 
 @pytest.mark.slow
 def test_real_report_renders_offline(browser: DevTools, real_lake, tmp_path: Path) -> None:
-    from tests.test_report_real import run_analyses
+    from tests.test_report_real import analysed_copy
 
-    run_analyses(real_lake, ["spedtest", "corridor"])
+    lake = analysed_copy(real_lake, tmp_path / "lake")
     out = tmp_path / "report.html"
-    with Engine(real_lake.root) as engine:
-        result = write_report(engine, real_lake, ["corridor", "spedtest"], out)
+    with Engine(lake.root) as engine:
+        result = write_report(engine, lake, ["corridor", "spedtest"], out)
     assert result.n_charts >= 8
 
     open_page(browser, out)

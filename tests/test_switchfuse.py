@@ -152,7 +152,13 @@ def test_results_are_written_to_the_lake(make_lake):
         sel = eng.query("SELECT * FROM switchfuse_selections ORDER BY query_id, unit_index")
         summary = eng.query("SELECT system, n_correct, params FROM switchfuse_summary")
         choice = eng.query("SELECT * FROM switchfuse_mpf_choice")
+        outcomes = eng.query("SELECT system, count(*) AS n, sum(CAST(correct AS INTEGER)) AS n_correct "
+                             "FROM switchfuse_outcomes GROUP BY system")
     assert dec.height == 12 and sel.height == 24 and choice.height == 3 * 3
+    # 6 ensemble systems + 4 techniques, 12 queries each, correct counts as in the summary
+    assert dict(outcomes.select("system", "n").iter_rows()) == {s: 12 for s in result.summary["system"]}
+    assert dict(outcomes.select("system", "n_correct").iter_rows()) == dict(
+        result.summary.select("system", "n_correct").iter_rows())
     assert dec["fused_ref_id"].to_list() == result.decisions["fused_ref_id"].to_list()
     assert dec["rescue_status"].to_list() == result.rescue["status"].to_list()
     assert set(summary["system"].to_list()) == set(result.summary["system"].to_list())

@@ -55,8 +55,8 @@ def test_switchfuse_default_units_on_real_data(real_lake, dataset):
                                   "fused_score", "correct"]
     # fused matches are what the thesis's normalisation gives on the raw matrices (plain float sums here)
     raw, gt = _raw_matrices(DATASETS[dataset]), _raw_gt(DATASETS[dataset])
-    rescued = [int(r["query_id"]) for r in _csv(runner, real_lake, "--dataset", dataset, "--rescue", "--list")][:3]
-    for q in sorted({0, 1, n // 3, n // 2, n - 1, *rescued}):
+    listed = [int(r["query_id"]) for r in _csv(runner, real_lake, "--dataset", dataset, "--rescue", "--list")][:3]
+    for q in sorted({0, 1, n // 3, n // 2, n - 1, *listed}):
         row = decisions[q]
         assert int(row["query_id"]) == q
         chosen = sorted({row["seasonal"], row["illumination"], row["day_night"]})

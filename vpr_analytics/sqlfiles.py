@@ -10,6 +10,11 @@ A file starts with a header of `--` comment lines:
 The body refers to parameters as `$name` (bound by the driver, never spliced into the
 text) and to tables by their logical names from data_schema/. The loader refuses a body
 that uses an undeclared parameter or declares one it never uses.
+
+Another engine's dialect (`load(name, dialect="spark")`) reads the override
+`sql/family/statistic.<dialect>.sql` when one sits next to the statistic (written in that
+dialect, same name and parameters, a `-- override:` header line saying why), and the
+DuckDB file otherwise.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ class SqlFile:
     params: dict[str, str]
     text: str
     path: Path
+    dialect: str = "duckdb"  # the dialect `text` is written in
 
     def check_params(self, given: dict[str, object]) -> None:
         missing = sorted(set(self.params) - set(given))
@@ -77,13 +83,22 @@ def parse_sql_file(path: Path, name: str) -> SqlFile:
 
 
 @cache
-def load(name: str, sql_dir: Path = SQL_DIR) -> SqlFile:
-    """The statistic `family/statistic`, read from sql/family/statistic.sql."""
+def load(name: str, sql_dir: Path = SQL_DIR, dialect: str = "duckdb") -> SqlFile:
+    """The statistic `family/statistic`, read from sql/family/statistic.sql (or its
+    `statistic.<dialect>.sql` override for another engine's dialect, when there is one)."""
     path = sql_dir / f"{name}.sql"
     if not path.is_file():
         raise VprError(f"no SQL statistic {name!r} (looked for {path})")
-    return parse_sql_file(path, name)
+    stat = parse_sql_file(path, name)
+    override = sql_dir / f"{name}.{dialect}.sql"
+    if dialect == "duckdb" or not override.is_file():
+        return stat
+    other = parse_sql_file(override, name)
+    if set(other.params) != set(stat.params):
+        raise VprError(f"{override}: declares parameters {sorted(other.params)}, {path} declares {sorted(stat.params)}")
+    return SqlFile(name, other.description, other.params, other.text, override, dialect)
 
 
 def available(sql_dir: Path = SQL_DIR) -> list[str]:
-    return sorted(str(p.relative_to(sql_dir).with_suffix("")) for p in sql_dir.rglob("*.sql"))
+    """Every statistic's name (dialect overrides `name.<dialect>.sql` are not statistics of their own)."""
+    return sorted(str(p.relative_to(sql_dir).with_suffix("")) for p in sql_dir.rglob("*.sql") if "." not in p.stem)

@@ -4,6 +4,12 @@ The fusion itself is one SQL statistic, `fusion/fused_matches`, over the `scores
 registered view `fusion_selection(query_id, technique)`: the techniques to fuse may differ
 per query, so the same SQL serves a fixed set ("fuse all", `vpr fuse`), MPF (a set per fold)
 and SwitchFuse (a set per query).
+
+Edge rules, all in that SQL file: a constant vector normalises to eps everywhere; each
+normalised value is floored to a multiple of 2^-40 before summing, so sums are exact
+integers whatever order the engine adds them in, and refs with equal sums tie (lowest ref
+id wins). Values closer than that (or than double precision of the vector's range, which
+the min-max normalisation itself cannot separate) count as equal.
 """
 
 from __future__ import annotations

@@ -24,7 +24,8 @@ from .switchhit import SwitchHitConfig, switchhit_decisions
 from .units import Unit, resolve_units, union_techniques
 
 SUMMARY_COLUMNS = ["system", "n_correct", "accuracy", "auc_pr", "ep"]
-RESULT_TABLES = ("switchfuse_summary", "switchfuse_decisions", "switchfuse_selections", "switchfuse_mpf_choice")
+RESULT_TABLES = ("switchfuse_summary", "switchfuse_decisions", "switchfuse_selections", "switchfuse_mpf_choice",
+                 "switchfuse_outcomes")
 
 
 @dataclass
@@ -124,6 +125,7 @@ def result_tables(result: SwitchFuseResult) -> dict[str, pl.DataFrame]:
         "switchfuse_decisions": decisions.with_columns(ds),
         "switchfuse_selections": result.selections.with_columns(ds),
         "switchfuse_mpf_choice": result.mpf_choice.with_columns(ds),
+        "switchfuse_outcomes": result.system_outcomes.with_columns(ds, pl.col("query_id").cast(pl.Int32)),
     }
 
 

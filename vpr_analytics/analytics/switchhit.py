@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numpy as np
 import polars as pl
 
 from ..engine import Engine
@@ -120,99 +121,103 @@ def ranking_keys(engine: Engine, queries: pl.DataFrame, config: SwitchHitConfig)
 
 
 def runs_frame(runs: list[list[str]]) -> pl.DataFrame:
-    """(run, technique, pos) for ordered technique lists; run = index in `runs`."""
-    rows = [(r, t, p) for r, techs in enumerate(runs) for p, t in enumerate(check_techniques(techs))]
-    return pl.DataFrame(rows, schema={"run": pl.Int32, "technique": pl.String, "pos": pl.Int32}, orient="row")
+    """(run, technique, pos, primary) for ordered technique lists; run = index in `runs`."""
+    rows = [(r, t, p, techs[0]) for r, techs in enumerate(runs) for p, t in enumerate(check_techniques(techs))]
+    return pl.DataFrame(rows, schema={"run": pl.Int32, "technique": pl.String, "pos": pl.Int32, "primary": pl.String},
+                        orient="row")
 
 
 def _with_key(cand: pl.DataFrame, prepared: Prepared, config: SwitchHitConfig) -> pl.DataFrame:
-    """Ranking key of each candidate (larger = try first); ties are broken by pos afterwards."""
+    """Ranking key of each candidate (larger = try first; null, e.g. C_BA of a reference that
+    is never wrong, ranks last: -inf, which no real key reaches); ties are broken by pos."""
     if config.order == "sequential":
         return cand.with_columns((-pl.col("pos")).cast(pl.Float64).alias("key"))
     ref = "primary" if config.reference == "primary" else "current"
     if prepared.pair_keys is not None:
-        return cand.join(prepared.pair_keys, left_on=["query_id", ref, "technique"],
-                         right_on=["query_id", "reference", "technique"], how="left")
-    assert prepared.dataset_keys is not None
-    return cand.join(prepared.dataset_keys, left_on=["fold", ref, "technique"],
-                     right_on=["fold", "reference", "technique"], how="left")
+        keyed = cand.join(prepared.pair_keys, left_on=["query_id", ref, "technique"],
+                          right_on=["query_id", "reference", "technique"], how="left")
+    else:
+        assert prepared.dataset_keys is not None
+        keyed = cand.join(prepared.dataset_keys, left_on=["fold", ref, "technique"],
+                          right_on=["fold", "reference", "technique"], how="left")
+    return keyed.with_columns(pl.col("key").fill_null(-math.inf))
+
+
+def _step_in_group(sorted_groups: pl.Series) -> pl.Series:
+    """0-based position of each row within its run of equal group ids (the frame is sorted by them)."""
+    g = sorted_groups.to_numpy()
+    return pl.Series("step", np.arange(g.size) - np.searchsorted(g, g, side="left"), dtype=pl.Int32)
 
 
 def _static_tried(long: pl.DataFrame, prepared: Prepared, config: SwitchHitConfig) -> pl.DataFrame:
     """Tried techniques when the order of alternatives is fixed per query (ranking against the
     primary, or sequential): rank every member once, primary first, then stop at the first
     posterior > theta. One sort over all runs and queries."""
-    keys = ["run", "query_id"]
     theta = float(config.threshold)
-    primary = long.filter(pl.col("pos") == 0).select(*keys, pl.col("technique").alias("primary"))
-    ranked = (_with_key(long.join(primary, on=keys), prepared, config)
+    ranked = (_with_key(long, prepared, config)
               .with_columns((pl.col("pos") != 0).alias("_alt"))
-              .sort([*keys, "_alt", "key", "pos"], descending=[False, False, False, True, False], nulls_last=True)
-              .with_columns(pl.int_range(pl.len(), dtype=pl.Int32).over(keys).alias("step")))
-    accept = (ranked.filter(pl.col("posterior") > theta).group_by(keys)
-              .agg(pl.col("step").min().alias("accept_step")))
-    return (ranked.join(accept, on=keys, how="left")
-            .filter(pl.col("accept_step").is_null() | (pl.col("step") <= pl.col("accept_step")))
-            .select(*keys, "technique", "pos", "posterior", "step",
-                    pl.col("accept_step").is_not_null().alias("decided")))
+              .sort(["g", "_alt", "key", "pos"], descending=[False, False, True, False]))
+    ranked = ranked.with_columns(_step_in_group(ranked["g"]))
+    accept = ranked.filter(pl.col("posterior") > theta).group_by("g").agg(pl.col("step").min().alias("accept"))
+    return (ranked.join(accept, on="g", how="left")
+            .filter(pl.col("accept").is_null() | (pl.col("step") <= pl.col("accept")))
+            .select("g", "technique", "step", pl.col("accept").is_not_null().alias("decided")))
 
 
 def _dynamic_tried(long: pl.DataFrame, prepared: Prepared, config: SwitchHitConfig) -> pl.DataFrame:
     """Tried techniques when the ranking depends on the current technique (reference
     "current"): one set-based step per switch, over every undecided (run, query)."""
-    keys = ["run", "query_id"]
     theta = float(config.threshold)
     first = long.filter(pl.col("pos") == 0)
-    tried = first.select(*keys, "technique", "pos", "posterior", pl.lit(0, dtype=pl.Int32).alias("step"))
-    state = first.select(*keys, pl.col("technique").alias("primary"), pl.col("technique").alias("current"),
-                         (pl.col("posterior") > theta).alias("decided"))
-    n_max = int(long.group_by(keys).len()["len"].max() or 1)
+    tried = first.select("g", "technique", pl.lit(0, dtype=pl.Int32).alias("step"))
+    state = first.select("g", pl.col("technique").alias("current"), (pl.col("posterior") > theta).alias("decided"))
+    n_max = int(long["pos"].max() or 0) + 1
     for step in range(1, n_max):
-        open_ = state.filter(~pl.col("decided")).select(*keys, "primary", "current")
+        open_ = state.filter(~pl.col("decided")).select("g", "current")
         if open_.height == 0:
             break
-        cand = (long.join(open_, on=keys)
-                .join(tried.select(*keys, "technique"), on=[*keys, "technique"], how="anti"))
+        cand = long.join(open_, on="g").join(tried.select("g", "technique"), on=["g", "technique"], how="anti")
         if cand.height == 0:
             break
         best = (_with_key(cand, prepared, config)
-                .sort([*keys, "key", "pos"], descending=[False, False, True, False], nulls_last=True)
-                .group_by(keys, maintain_order=True).first())
-        tried = pl.concat([tried, best.select(*keys, "technique", "pos", "posterior",
-                                              pl.lit(step, dtype=pl.Int32).alias("step"))])
-        state = (state.join(best.select(*keys, pl.col("technique").alias("new"), pl.col("posterior").alias("new_p")),
-                            on=keys, how="left")
+                .sort(["g", "key", "pos"], descending=[False, True, False])
+                .unique("g", keep="first", maintain_order=True))
+        tried = pl.concat([tried, best.select("g", "technique", pl.lit(step, dtype=pl.Int32).alias("step"))])
+        state = (state.join(best.select("g", pl.col("technique").alias("new"), pl.col("posterior").alias("new_p")),
+                            on="g", how="left")
                  .with_columns(pl.coalesce("new", "current").alias("current"),
                                (pl.col("decided") | (pl.col("new_p") > theta).fill_null(False)).alias("decided"))
                  .drop("new", "new_p"))
-    return tried.join(state.select(*keys, "decided"), on=keys)
+    return tried.join(state.select("g", "decided"), on="g")
 
 
 def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> pl.DataFrame:
-    """Decisions of every run (frame from `runs_frame`) for every query: one row per (run, query)."""
-    keys = ["run", "query_id"]
-    long = runs.join(prepared.queries.select("technique", "query_id", "fold", "posterior", "top1_ref_id", "correct"),
-                     on="technique")
+    """Decisions of every run (frame from `runs_frame`) for every query: one row per (run, query).
+
+    Rows are grouped by g = (run, query); a query not accepted anywhere has tried every member,
+    so its fallback is the member of highest posterior (ties: lowest pos = input order)."""
+    stride = int(prepared.queries["query_id"].max() or 0) + 1
+    long = (runs.join(prepared.queries.select("technique", "query_id", "fold", "posterior", "top1_ref_id", "correct"),
+                      on="technique")
+            .with_columns((pl.col("run").cast(pl.Int64) * stride + pl.col("query_id")).alias("g"))
+            .sort(["g", "pos"]))
     dynamic = config.order == "complementarity" and config.reference == "current"
-    tried = (_dynamic_tried if dynamic else _static_tried)(long, prepared, config).sort([*keys, "step"])
-    grouped = tried.group_by(keys, maintain_order=True)
-    summary = grouped.agg(
-        pl.col("technique").alias("path"),
-        pl.col("decided").first(),
-        pl.col("technique").last().alias("last"),
-        pl.col("technique").sort_by(["posterior", "pos"], descending=[True, False]).first().alias("highest"),
-    )
+    tried = (_dynamic_tried if dynamic else _static_tried)(long, prepared, config).sort(["g", "step"])
+    summary = tried.group_by("g", maintain_order=True).agg(
+        pl.col("technique").alias("path"), pl.col("decided").first(), pl.col("technique").last().alias("last"))
+    highest = long.group_by("g").agg(pl.col("technique").get(pl.col("posterior").arg_max()).alias("highest"))
     sizes = runs.group_by("run").agg(pl.len().cast(pl.Int32).alias("n_members"))
     ranked_by_query = config.order == "complementarity" and config.ranking == "query"
     run_cost = pl.col("n_members") if ranked_by_query else pl.col("path").list.len()
-    out = (summary.with_columns(pl.when(pl.col("decided")).then("last").otherwise("highest").alias("chosen"),
-                                (pl.col("path").list.len() - 1).cast(pl.Int32).alias("n_switches"))
-           .join(long.select(*keys, pl.col("technique").alias("chosen"), "fold", "top1_ref_id", "posterior",
-                             "correct"), on=[*keys, "chosen"])
+    out = (summary.join(highest, on="g")
+           .with_columns(pl.when(pl.col("decided")).then("last").otherwise("highest").alias("chosen"),
+                         (pl.col("path").list.len() - 1).cast(pl.Int32).alias("n_switches"))
+           .join(long.select("g", "run", "query_id", pl.col("technique").alias("chosen"), "fold", "top1_ref_id",
+                             "posterior", "correct"), on=["g", "chosen"])
            .join(sizes, on="run")
            .with_columns(pl.when(pl.col("n_switches") == 0).then(1).otherwise(run_cost).cast(pl.Int32)
                          .alias("techniques_run")))
-    return out.select("run", *DECISION_COLUMNS).sort(keys)
+    return out.select("run", *DECISION_COLUMNS).sort(["run", "query_id"])
 
 
 def switchhit_decisions(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig) -> pl.DataFrame:

@@ -25,7 +25,8 @@ from ..slug import slugify
 DEFAULT_UNITS_FILE = PACKAGE_DIR / "fusion_units.toml"
 _UNIT_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 _TOML_POSITION = re.compile(r"\(at line (\d+), column (\d+)\)")
-RESERVED_NAMES = frozenset({"union", "query_id", "fold", "fused_ref_id", "fused_score", "correct", "n_fused"})
+RESERVED_NAMES = frozenset({"union", "query_id", "fold", "fused_ref_id", "fused_score", "correct", "n_fused", "status",
+                            "n_selected", "n_selected_correct", "fused_correct"})
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ import polars as pl
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
-from ..results import write_result
+from ..schema import schema
 
 THESIS_SCHEMES = ("plurality", "borda", "condorcet", "contingent", "irv")
 EXTRA_SCHEMES = ("weighted_plurality", "weighted_borda", "adaptive")
@@ -200,15 +200,20 @@ def run_id(voters: Sequence[str], config: VoteConfig) -> str:
 
 def write_vote(lake: Lake, dataset: str, voters: Sequence[str], config: VoteConfig, summary: pl.DataFrame,
                decisions: pl.DataFrame, *, wait: bool = True) -> str:
-    """Store the summary and decisions in vote_summary / vote_decisions, one partition per scheme."""
+    """Store the summary and decisions in vote_summary / vote_decisions (result tables), replacing
+    the partitions (dataset, run, scheme) of the schemes given, both tables in one transaction."""
     run = run_id(voters, config)
     keys = [pl.lit(dataset).alias("dataset"), pl.lit(run).alias("run")]
     rows = summary.with_columns(*keys, pl.lit(list(voters), pl.List(pl.String)).alias("techniques"),
                                 pl.lit(config.folds, pl.Int32).alias("folds"))
     per_query = decisions.with_columns(*keys)
-    for scheme in summary["scheme"].to_list():
-        write_result(lake, "vote_summary", rows.filter(pl.col("scheme") == scheme), wait=wait,
-                     dataset=dataset, run=run, scheme=scheme)
-        write_result(lake, "vote_decisions", per_query.filter(pl.col("scheme") == scheme), wait=wait,
-                     dataset=dataset, run=run, scheme=scheme)
+    for table in ("vote_summary", "vote_decisions"):
+        if schema(table).kind != "result":
+            raise VprError(f"table {table} is not a result table")
+    with lake.transaction(wait=wait) as tx:
+        for scheme in summary["scheme"].to_list():
+            for table in ("vote_summary", "vote_decisions"):
+                tx.replace(table, dataset=dataset, run=run, scheme=scheme)
+        tx.write("vote_summary", rows.select(schema("vote_summary").column_names), origin="vpr vote")
+        tx.write("vote_decisions", per_query.select(schema("vote_decisions").column_names), origin="vpr vote")
     return run

@@ -9,7 +9,16 @@ import click
 from ..analytics import voting
 from ..analytics.folds import FOLD_ORDERS
 from ..analytics.voting_folds import adaptive_choices
-from .common import Context, dataset_option, emit, format_option, note, pass_ctx, require_dataset, require_techniques
+from .common import (
+    Context,
+    dataset_option,
+    emit,
+    format_option,
+    note,
+    pass_ctx,
+    require_dataset,
+    require_techniques,
+)
 
 
 def _n_queries(ctx: Context, dataset: str) -> int:

@@ -13,7 +13,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import VprError
-from .base import BLOCK_ELEMENTS, Extractor
+from .base import Extractor
+from .parallel import default_workers
+
+MATCH_BLOCK = 1 << 21  # dot products per matmul of the region matching
 
 
 class CohogExtractor(Extractor):
@@ -116,33 +119,63 @@ def region_goodness(grey: np.ndarray, params: dict[str, Any]) -> np.ndarray:
     return (share >= params["entropy_threshold"]).astype(np.float32).reshape(-1)
 
 
-def convolutional_match(q_regions: np.ndarray, q_good: np.ndarray, r_regions: np.ndarray) -> np.ndarray:
+def convolutional_match(q_regions: np.ndarray, q_good: np.ndarray, r_regions: np.ndarray,
+                        *, workers: int | None = None) -> np.ndarray:
     """Q x R CoHOG similarities: mean over good query regions of the best dot product with any ref region.
 
     Blocks of queries and references: the good regions of a query block are stacked,
-    multiplied with the regions of a reference block in one matmul, max-pooled over the
-    reference regions, and summed per query with a segment sum.
+    multiplied with the regions of a reference block in one matmul small enough to stay
+    in cache, max-pooled over the reference regions, and summed per query (a segment
+    sum). Query blocks run on `workers` threads, each with a single-threaded BLAS (with
+    threadpoolctl installed; many tiny multi-threaded matmuls are far slower).
     """
     n_q, n_regions, depth = q_regions.shape
     n_r = r_regions.shape[0]
-    good = q_good > 0
-    n_good = good.sum(axis=1)
     out = np.zeros((n_q, n_r), dtype=np.float32)
     refs = np.ascontiguousarray(r_regions.reshape(n_r * n_regions, depth).T)  # depth x (R * regions)
-    r_step = max(1, min(n_r, BLOCK_ELEMENTS // (n_regions * n_regions)))
-    q_step = max(1, BLOCK_ELEMENTS // (n_regions * n_regions * r_step))
-    for q0 in range(0, n_q, q_step):
-        q1 = min(n_q, q0 + q_step)
-        rows = q_regions[q0:q1][good[q0:q1]]  # (good regions of the block) x depth
-        if not rows.shape[0]:
-            continue
-        owner = np.repeat(np.arange(q1 - q0), n_good[q0:q1])
-        starts = np.searchsorted(owner, np.arange(q1 - q0))
-        for r0 in range(0, n_r, r_step):
-            r1 = min(n_r, r0 + r_step)
-            dots = rows @ refs[:, r0 * n_regions: r1 * n_regions]
-            best = dots.reshape(rows.shape[0], r1 - r0, n_regions).max(axis=2)
-            has = n_good[q0:q1] > 0
-            sums = np.add.reduceat(best, starts[has], axis=0)
-            out[q0:q1][has, r0:r1] = sums / n_good[q0:q1][has, None]
+    q_step = max(1, MATCH_BLOCK // (n_regions * n_regions))
+    blocks = [(q0, min(n_q, q0 + q_step)) for q0 in range(0, n_q, q_step)]
+
+    def run(block: tuple[int, int]) -> None:
+        q0, q1 = block
+        out[q0:q1] = _match_block(q_regions[q0:q1], q_good[q0:q1] > 0, refs, n_r, n_regions)
+
+    with _single_threaded_blas():
+        if (workers or default_workers()) > 1 and len(blocks) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(workers or default_workers()) as pool:
+                list(pool.map(run, blocks))
+        else:
+            for block in blocks:
+                run(block)
     return out
+
+
+def _match_block(q_regions: np.ndarray, good: np.ndarray, refs: np.ndarray, n_r: int, n_regions: int) -> np.ndarray:
+    n_good = good.sum(axis=1)
+    block = np.zeros((q_regions.shape[0], n_r), dtype=np.float32)
+    rows = q_regions[good]  # (good regions of the block) x depth
+    has = n_good > 0
+    if not rows.shape[0]:
+        return block
+    owner = np.repeat(np.arange(q_regions.shape[0]), n_good)
+    starts = np.searchsorted(owner, np.arange(q_regions.shape[0]))[has]
+    r_step = max(1, MATCH_BLOCK // (rows.shape[0] * n_regions))
+    for r0 in range(0, n_r, r_step):
+        r1 = min(n_r, r0 + r_step)
+        dots = rows @ refs[:, r0 * n_regions: r1 * n_regions]
+        best = dots.reshape(rows.shape[0], r1 - r0, n_regions).max(axis=2)
+        block[has, r0:r1] = np.add.reduceat(best, starts, axis=0)
+    block[has] /= n_good[has, None]
+    return block
+
+
+def _single_threaded_blas():  # noqa: ANN202 - a context manager
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # optional: without it BLAS keeps its own threads
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")

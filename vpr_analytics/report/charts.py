@@ -88,8 +88,9 @@ def heatmap(frame: pl.DataFrame, *, row: str, col: str, value: str, title: str, 
         color=alt.condition(dark, alt.value("white"), alt.value("#222")),
         tooltip=tips,
     )
-    side = max(24 * frame[col].n_unique(), 160)
-    return alt.layer(cells, labels).properties(title=titled(title, note), width=side, height=max(24 * frame[row].n_unique(), 160))
+    cell = 34  # pixels per cell: room for a label like -0.63
+    return alt.layer(cells, labels).properties(title=titled(title, note), width=max(cell * frame[col].n_unique(), 160),
+                                                height=max(cell * frame[row].n_unique(), 160))
 
 
 def grouped_bars(frame: pl.DataFrame, *, facet: str, x: str, offset: str, value: str, title: str,

@@ -75,8 +75,9 @@ def pattern(data: ReportData, datasets: list[str]) -> list | None:
     out = []
     for run in runs(data, ds):
         title = f"SwitchHit {run.label} on {ds}: technique chosen per query"
-        block = query_blocks(run.decisions.height, MAX_MARKS)
-        if block == 1:
+        # blocks x techniques rectangles must stay within MAX_MARKS
+        block = query_blocks(run.decisions.height, MAX_MARKS, n_series=len(run.techniques))
+        if run.decisions.height <= MAX_MARKS:  # one tick per query fits
             out.append(charts.correct_strip(run.decisions, x="query_id", x_title="Query id", y="chosen",
                                             y_title="Chosen technique", title=title, note=run.settings))
             continue
