@@ -32,7 +32,7 @@ ingest: $(STAMP)
 
 report: $(STAMP)
 	@test -n "$(DATASET)" || (echo "Error: set DATASET=NAME, e.g. make report DATASET=gardens" >&2; exit 2)
-	$(BIN)/vpr --lake $(LAKE) pipeline --dataset $(DATASET) --data-dir $(DATA_DIR) --out reports/$(DATASET).html
+	$(BIN)/vpr --lake $(LAKE) pipeline --dataset $(DATASET) --data-dir $(DATA_DIR) --out reports/$(DATASET).html $(if $(TECHNIQUES),--techniques $(TECHNIQUES),)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench

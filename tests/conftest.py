@@ -55,3 +55,64 @@ def real_lake(tmp_path_factory) -> Lake:
     for ds in ("SPEDTEST", "corridor"):
         ingest_vprbench(lake, VPRBENCH, ds)
     return lake
+
+
+# --- both engines (issue 10): one local Spark session per test run -------------------------------
+
+@pytest.fixture(scope="session")
+def spark_session():
+    """One local Spark session for the whole run (local[2], no UI, 4 shuffle partitions);
+    skips, with the reason, when PySpark or Java is missing."""
+    from vpr_analytics.engine_spark import start_session, unavailable_reason
+
+    reason = unavailable_reason()
+    if reason:
+        pytest.skip(reason)
+    spark = start_session("local[2]")
+    yield spark
+    spark.stop()
+
+
+@pytest.fixture
+def engine_pair(request):
+    """engine_pair(lake) -> (DuckDB Engine, SparkEngine) over the same lake, closed after the test.
+    Mark the test `@pytest.mark.spark` (so `make test` deselects it)."""
+    from vpr_analytics.engine import Engine
+    from vpr_analytics.engine_spark import SparkEngine
+
+    spark = request.getfixturevalue("spark_session")
+    opened = []
+
+    def open_pair(lake):
+        root = getattr(lake, "root", lake)
+        pair = (Engine(root), SparkEngine(root, spark=spark))
+        opened.extend(pair)
+        return pair
+
+    yield open_pair
+    for engine in opened:
+        engine.close()
+
+
+@pytest.fixture(params=["duckdb", pytest.param("spark", marks=pytest.mark.spark)])
+def open_engine(request):
+    """open_engine(lake) -> this parametrisation's engine: a test using it runs on DuckDB and,
+    under the `spark` marker, again on Spark."""
+    from vpr_analytics.engine import Engine
+
+    opened = []
+
+    def open_one(lake):
+        root = getattr(lake, "root", lake)
+        if request.param == "spark":
+            from vpr_analytics.engine_spark import SparkEngine
+
+            engine = SparkEngine(root, spark=request.getfixturevalue("spark_session"))
+        else:
+            engine = Engine(root)
+        opened.append(engine)
+        return engine
+
+    yield open_one
+    for engine in opened:
+        engine.close()

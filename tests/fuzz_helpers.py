@@ -255,19 +255,18 @@ def evil_call(module: str, name: str, args: tuple[str, ...], form: str) -> bytes
 
 
 FORMS = ["reduce", "stack_global", "inst", "obj", "newobj", "newobj_ex", "build"]
+_SENTINEL = 987654321
+_ARRAY_PICKLE = pickle.dumps(np.array([_SENTINEL], dtype=object), protocol=0)  # numpy's own, protocol 0
+assert f"I{_SENTINEL}\n".encode() in _ARRAY_PICKLE
 
 
 def wrap_in_array(core: bytes, how: str) -> bytes:
-    """The call on its own, as an element of a list, or as the data of a numpy object array."""
+    """The call on its own, as an element of a list, or as the element of numpy's own object-array pickle."""
     if how == "bare":
-        body = core
-    elif how == "list":
-        body = b"(lp0\nI1\na" + core + b"a"
-    else:  # numpy's own reconstruction of a 1-element object array, the call as its element
-        body = (b"cnumpy.core.multiarray\n_reconstruct\n(cnumpy\nndarray\n(I0\ntVb\ntR"
-                b"(I1\n(I1\ntcnumpy\ndtype\n(VO8\nI0\nI1\ntR(I3\nV|\nNNNI-1\nI-1\nI63\ntbI00\n(l"
-                + core + b"atb")
-    return b"\x80\x02" + body + b"." if how != "bare" else body + b"."
+        return core + b"."
+    if how == "list":
+        return b"\x80\x02(lp0\nI1\na" + core + b"a."
+    return _ARRAY_PICKLE.replace(f"I{_SENTINEL}\n".encode(), core)
 
 
 OPCODE_SOUP = [b"(", b")", b"]", b"}", b"t", b"l", b"d", b"a", b"e", b"s", b"u", b"R", b"b", b"o", b"\x81",

@@ -8,9 +8,9 @@ import shutil
 from pathlib import Path
 
 import polars as pl
-from polars.testing import assert_frame_equal
 import pytest
 from click.testing import CliRunner
+from polars.testing import assert_frame_equal
 
 from tests.conftest import VPRBENCH, require_shared
 from vpr_analytics.analytics import metrics

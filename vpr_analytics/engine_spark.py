@@ -114,7 +114,9 @@ class SparkEngine:
         self.root: Path | str = root.rstrip("/") if _is_uri(root) else Path(root).resolve()
         if threads and master == DEFAULT_MASTER:
             master = f"local[{int(threads)}]"
-        self._owns_session = spark is None
+        # a session this engine started is stopped by close(); a running one (passed, or found
+        # by getOrCreate, as when tests run the CLI) is left running
+        self._owns_session = spark is None and _running_session() is None
         self._base = spark if spark is not None else start_session(master, conf=conf, log_level=log_level)
         self.spark = self._base.newSession()
         for key, value in SESSION_CONF.items():
@@ -296,6 +298,14 @@ class _SchemaOracle:
 
     def close(self) -> None:
         self.con.close()
+
+
+def _running_session() -> Any:
+    if unavailable_reason():
+        return None
+    from pyspark.sql import SparkSession
+
+    return getattr(SparkSession, "_instantiatedSession", None) or SparkSession.getActiveSession()
 
 
 def _is_uri(root: Path | str) -> bool:

@@ -171,7 +171,7 @@ def _dynamic_tried(long: pl.DataFrame, prepared: Prepared, config: SwitchHitConf
     first = long.filter(pl.col("pos") == 0)
     tried = first.select("g", "technique", pl.lit(0, dtype=pl.Int32).alias("step"))
     state = first.select("g", pl.col("technique").alias("current"), (pl.col("posterior") > theta).alias("decided"))
-    n_max = int(long["pos"].max() or 0) + 1
+    n_max = len(long.select("pos").unique())
     for step in range(1, n_max):
         open_ = state.filter(~pl.col("decided")).select("g", "current")
         if open_.height == 0:
@@ -196,7 +196,7 @@ def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> p
 
     Rows are grouped by g = (run, query); a query not accepted anywhere has tried every member,
     so its fallback is the member of highest posterior (ties: lowest pos = input order)."""
-    stride = int(prepared.queries["query_id"].max() or 0) + 1
+    stride = int(prepared.queries.select(pl.col("query_id").max()).item() or 0) + 1
     long = (runs.join(prepared.queries.select("technique", "query_id", "fold", "posterior", "top1_ref_id", "correct"),
                       on="technique")
             .with_columns((pl.col("run").cast(pl.Int64) * stride + pl.col("query_id")).alias("g"))

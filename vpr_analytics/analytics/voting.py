@@ -98,13 +98,19 @@ def irv_winners(engine: Engine, ballots: pl.DataFrame) -> pl.DataFrame:
     """Instant runoff for every query: one SQL round over all undecided queries per iteration."""
     standing = ballots.filter(pl.col("rank").is_not_null()).select("voter", "query_id", "ref_id", "rank")
     won = []
-    while standing.height:
+    # every round decides a query or eliminates one of its candidates: rounds <= candidates per query
+    max_rounds = int(standing.group_by("query_id").agg(pl.col("ref_id").n_unique())["ref_id"].max() or 0) + 1
+    for _ in range(max_rounds):
+        if not standing.height:
+            break
         engine.register(IRV_VIEW, standing)
         status = engine.sql("voting/irv_round")
         won.append(status.filter(pl.col("status") == "won").select(
             "query_id", pl.col("ref_id").alias("winner_ref_id"), "summed_confidence"))
         keep = status.filter(pl.col("status") == "continuing").select("query_id", "ref_id")
         standing = standing.join(keep, on=["query_id", "ref_id"], how="semi")
+    if standing.height:
+        raise VprError(f"instant runoff did not finish within {max_rounds} rounds (an internal error)")
     return _winners(pl.concat(won))
 
 

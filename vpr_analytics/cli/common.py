@@ -7,7 +7,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import click
 import polars as pl
@@ -23,6 +23,8 @@ class Context:
     lake_root: Path
     debug: bool = False
     no_wait: bool = False
+    engine_name: str = "duckdb"  # --engine: "duckdb" or "spark"
+    spark_master: str = "local[2]"  # --spark-master
     _engine: Engine | None = field(default=None, repr=False)
 
     @property
@@ -31,11 +33,21 @@ class Context:
 
     @property
     def engine(self) -> Engine:
-        """The one engine of this invocation, over the lake (opened on first use)."""
+        """The one engine of this invocation, over the lake (opened on first use): DuckDB, or
+        with --engine spark a SparkEngine, which has Engine's API."""
         if self._engine is None:
             if not self.lake_root.is_dir():
                 raise VprError(f"no lake at {self.lake_root} (ingest a dataset first, or pass --lake PATH)")
-            self._engine = Engine(self.lake_root)
+            if self.engine_name == "spark":
+                from ..engine_spark import SparkEngine, unavailable_reason
+
+                reason = unavailable_reason()
+                if reason:
+                    raise VprError(f"--engine spark: {reason}")
+                spark = SparkEngine(self.lake_root, master=self.spark_master, log_level="WARN" if self.debug else "FATAL")
+                self._engine = cast(Engine, spark)
+            else:
+                self._engine = Engine(self.lake_root)
         return self._engine
 
 

@@ -37,13 +37,19 @@ COMMAND_MODULES = [
               help="Lake folder (default: $VPR_LAKE or ./lake).")
 @click.option("--debug", is_flag=True, help="Show tracebacks and the SQL of failing statements.")
 @click.option("--no-wait", is_flag=True, help="Fail instead of waiting when another writer holds the lake.")
+@click.option("--engine", "engine_name", type=click.Choice(["duckdb", "spark"]), default="duckdb", show_default=True,
+              help="Query engine: DuckDB on this machine, or Apache Spark (the `spark` extra and Java 17).")
+@click.option("--spark-master", default="local[2]", show_default=True,
+              help="Spark master for --engine spark: local[N], spark://HOST:7077, yarn, k8s://...")
 @click.version_option(__version__, prog_name="vpr")
 @click.pass_context
-def cli(click_ctx: click.Context, lake: Path | None, debug: bool, no_wait: bool) -> None:
+def cli(click_ctx: click.Context, lake: Path | None, debug: bool, no_wait: bool, engine_name: str,
+        spark_master: str) -> None:
     """Analytics for ensembles of Visual Place Recognition techniques."""
     if debug:
         logging.basicConfig(level=logging.DEBUG, format="%(name)s: %(message)s")
-    click_ctx.obj = Context(lake_root=lake if lake is not None else default_root(), debug=debug, no_wait=no_wait)
+    click_ctx.obj = Context(lake_root=lake if lake is not None else default_root(), debug=debug, no_wait=no_wait,
+                            engine_name=engine_name, spark_master=spark_master)
     click_ctx.call_on_close(lambda: click_ctx.obj._engine.close() if click_ctx.obj._engine else None)
 
 

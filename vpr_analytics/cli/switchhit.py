@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import click
+import polars as pl
 
 from ..analytics.evidence import CALIBRATIONS, EVIDENCES, LIKELIHOODS, EvidenceConfig, evidence_table
 from ..analytics.folds import FOLD_ORDERS
@@ -107,6 +108,9 @@ def switchhit_command(ctx: Context, dataset: str, techniques: str | None, thresh
             save_decisions(ctx.lake, ds, decisions, techs, config, run=run_id(techs, config, f"all{combo_size}"),
                            wait=not ctx.no_wait)
         emit(ranking_frame, fmt, title=f"SwitchHit, every {combo_size}-combination on {ds}")
+        wins = ranking_frame.filter(pl.col("gain_queries") > 0)
+        note(f"SwitchHit beat its best member in {wins.height} of {ranking_frame.height} runs "
+             f"({wins.filter(pl.col('significant')).height} significantly, |Z| >= 1.96)")
         return
     techs = _techniques(ctx, ds, techniques, minimum=2)
     decisions = switchhit_decisions(ctx.engine, ds, techs, config)

@@ -5,6 +5,8 @@ statistic (the frames come from the analytics library or the lake's result table
 
 from __future__ import annotations
 
+from typing import Any
+
 import altair as alt
 import polars as pl
 
@@ -34,7 +36,7 @@ def correct_counts(summary: pl.DataFrame, title: str, highlight: list[str] | Non
                    note: str | None = None) -> alt.Chart:
     """Bars of correct queries per system (columns system, n_correct, accuracy), `highlight` in colour."""
     highlight = highlight or []
-    frame = summary.with_columns(
+    frame = summary.select("system", "n_correct", "accuracy").with_columns(
         pl.when(pl.col("system").is_in(highlight)).then(pl.lit("ensemble")).otherwise(pl.lit("technique")).alias("kind"))
     return (
         alt.Chart(compact(frame))
@@ -54,7 +56,7 @@ def correct_counts(summary: pl.DataFrame, title: str, highlight: list[str] | Non
 def share_chosen(summary: pl.DataFrame, title: str, note: str | None = None) -> alt.Chart:
     """Share of queries answered by each technique (columns system, share_chosen)."""
     return (
-        alt.Chart(compact(summary))
+        alt.Chart(compact(summary.select("system", "share_chosen")))
         .mark_bar()
         .encode(
             x=alt.X("share_chosen:Q", title="Share of queries answered", axis=alt.Axis(format="%")),
@@ -68,11 +70,11 @@ def share_chosen(summary: pl.DataFrame, title: str, note: str | None = None) -> 
 
 def heatmap(frame: pl.DataFrame, *, row: str, col: str, value: str, title: str, row_title: str,
             col_title: str, value_title: str, diverging: bool = False, extra_tooltip: list[tuple[str, str, str]] | None = None,
-            fmt: str = ".2f", note: str | None = None) -> alt.LayerChart:
+            fmt: str = ".2f", note: str | None = None) -> Any:
     """A labelled heat map of `value` over `row` x `col` (e.g. C_BA, McNemar Z)."""
     scale = alt.Scale(scheme="redblue", domainMid=0, reverse=True) if diverging else alt.Scale(scheme="blues")
     values = frame[value].drop_nulls().drop_nans() if frame[value].dtype.is_float() else frame[value].drop_nulls()
-    top = float(values.abs().max() or 0.0) if values.len() else 0.0
+    top = float(values.abs().max() or 0.0) if values.len() else 0.0  # type: ignore[arg-type]
     # label contrast: white text on the darkest third of the colour range
     dark = f"abs(datum['{value}']) > {0.66 * top}" if diverging else f"datum['{value}'] > {0.66 * top}"
     tips = encode_tooltip((row, "nominal", row_title), (col, "nominal", col_title),
@@ -89,7 +91,7 @@ def heatmap(frame: pl.DataFrame, *, row: str, col: str, value: str, title: str, 
         tooltip=tips,
     )
     cell = 34  # pixels per cell: room for a label like -0.63
-    return alt.layer(cells, labels).properties(title=titled(title, note), width=max(cell * frame[col].n_unique(), 160),
+    return alt.layer(cells, labels).properties(  # a LayerCharttitle=titled(title, note), width=max(cell * frame[col].n_unique(), 160),
                                                 height=max(cell * frame[row].n_unique(), 160))
 
 
@@ -156,7 +158,7 @@ def correct_strip(frame: pl.DataFrame, *, x: str, x_title: str, y: str, y_title:
                   note: str | None = None) -> alt.Chart:
     """One tick per item along `x` at its `y` category, coloured by `correct` (switching pattern)."""
     return (
-        alt.Chart(compact(frame))
+        alt.Chart(compact(frame.select(x, y, "correct", "n_switches")))
         .mark_tick(thickness=2, size=14)
         .encode(
             x=alt.X(f"{x}:Q", title=x_title),

@@ -66,5 +66,5 @@ def encode_tooltip(*fields: tuple[str, str, str] | tuple[str, str, str, str]) ->
     for spec in fields:
         field, kind, title = spec[:3]
         fmt = spec[3] if len(spec) > 3 else alt.Undefined  # type: ignore[misc]
-        out.append(alt.Tooltip(field, type=kind, title=title, format=fmt))
+        out.append(alt.Tooltip(field, type=kind, title=title, format=fmt))  # type: ignore[arg-type]
     return out
