@@ -46,7 +46,11 @@ class Engine:
         """(Re)create one view per declared table over the lake's current snapshot."""
         manifest = Manifest.read(self.root) if (self.root / MANIFEST).exists() else None
         for table in all_schemas().values():
-            self.con.execute(f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, self.root, manifest)}')
+            text = f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, self.root, manifest)}'
+            try:
+                self.con.execute(text)
+            except duckdb.Error as exc:
+                raise SqlError(f"opening table {table.name} of lake {self.root}", str(exc).strip().splitlines()[0], text) from exc
 
     def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
         """Expose an in-memory table to SQL under `name` (replacing any previous one)."""

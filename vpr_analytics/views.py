@@ -23,7 +23,8 @@ def view_sql(table: TableSchema, root: Path, manifest: Manifest | None = None) -
     """
     cols = ", ".join(f'CAST("{c.name}" AS {c.duckdb_type}) AS "{c.name}"' for c in table.columns)
     hive_types = ", ".join(f"'{p}': VARCHAR" for p in table.partition_by)
-    hive = f", hive_partitioning = true, hive_types = {{{hive_types}}}" if table.partition_by else ""
+    # union_by_name: files written before a column was declared read it as NULL
+    hive = f", union_by_name = true, hive_partitioning = true, hive_types = {{{hive_types}}}" if table.partition_by else ", union_by_name = true"
     if manifest is not None:
         files = [root / f for f in manifest.table_files(table.name)]
         if files:
