@@ -9,7 +9,7 @@ DATASET ?=
 TECHNIQUES ?=
 export VPR_LAKE := $(LAKE)
 
-.PHONY: install test test-all lint ingest report bench contract clean
+.PHONY: install test test-spark browser lint ingest report bench contract clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,8 +19,12 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+# the report's browser test needs Debian's chromium; without it (no root, no apt) that test skips
+browser:
+	@command -v chromium >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) || echo "chromium not installed: the browser test will skip"
+
+test: $(STAMP) browser
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not spark"
 
 lint: $(STAMP)
 	$(BIN)/ruff check vpr_analytics tests bench

@@ -291,5 +291,5 @@ def test_pipeline_unavailable_dataset_says_where_and_how(tmp_path: Path, monkeyp
     assert r.exit_code == 1
     message = str(r.exception)
     assert "gardens" in message and str(data_dir) in message  # where it looked
-    assert "network unreachable" in message and ("vpr fetch" in message or "Download it" in message)  # how to get it
+    assert "network unreachable" in message and "Download it by hand from https://" in message  # how to get it
     assert not (tmp_path / "g.html").exists()

@@ -87,17 +87,19 @@ def ingest_step(lake_root: Path, name: str, data_dir: Path, techniques: list[str
     entry = get_entry(name)
     try:
         entry.locate(data_dir)
-    except VprError as missing:
-        if not any(s.kind == "archive" for s in entry.sources):
+    except VprError:
+        archives = [src.url for src in entry.sources if src.kind == "archive"]
+        if not archives:
             raise
-        note(f"{missing}")
-        note(f"fetching {entry.name} into {data_dir} ...")
+        note(f"dataset {entry.name} is not under {data_dir}: fetching it ...")
         try:
             run_vpr(lake_root, ["fetch", entry.name, "--dest", str(data_dir)], quiet=False)
         except VprError as failed:
             looked = ", ".join(str(c) for c in entry.candidates(data_dir))
-            raise VprError(f"dataset {entry.name} is not available: looked in {looked} and could not fetch it "
-                           f"({failed}). {entry.fetch_hint(data_dir)}") from None
+            raise VprError(
+                f"dataset {entry.name} is not available: looked for {entry.queries}/ and {entry.refs}/ in {looked}, "
+                f"and fetching it failed ({failed}). Download it by hand from {' or '.join(archives)}, unpack it into "
+                f"{data_dir / entry.folders[0]}, or pass --data-dir DIR where it is.") from None
     extra = ["--techniques", ",".join(techniques)] if techniques else []
     return Step("ingest images", ["ingest", "images", "--dataset", entry.name, "--data-dir", str(data_dir), *extra])
 

@@ -16,6 +16,7 @@ from ..errors import VprError
 from ..lake import Lake
 from .data import ReportData
 from .items import ChartItem, Entry, Section, TableItem
+from .marks import CURVE_POINTS, MAX_MARKS
 from .page import Provenance, render_page
 from .sections import complementarity, switchfuse, switchhit, techniques, voting
 
@@ -124,7 +125,10 @@ def write_report(engine: Engine, lake: Lake, datasets: list[str], out: Path, *,
     if not sections:
         raise VprError(f"nothing to report for {', '.join(datasets)}: the lake has no outcomes for them")
     params = {"report datasets": ", ".join(datasets),
-              "techniques": ", ".join(techniques) if techniques else "all in the lake", **(parameters or {})}
+              "techniques": ", ".join(techniques) if techniques else "all in the lake",
+              "display": f"at most {MAX_MARKS:,} marks and {CURVE_POINTS} points per curve per chart "
+                         "(thinned or aggregated where a chart says so); analysis settings in each chart's subtitle",
+              **(parameters or {})}
     text = render_page(sections, provenance(data, params))
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")

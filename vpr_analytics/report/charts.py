@@ -91,8 +91,9 @@ def heatmap(frame: pl.DataFrame, *, row: str, col: str, value: str, title: str, 
         tooltip=tips,
     )
     cell = 34  # pixels per cell: room for a label like -0.63
-    return alt.layer(cells, labels).properties(  # a LayerCharttitle=titled(title, note), width=max(cell * frame[col].n_unique(), 160),
-                                                height=max(cell * frame[row].n_unique(), 160))
+    layered = alt.layer(cells, labels)
+    return layered.properties(title=titled(title, note), width=max(cell * frame[col].n_unique(), 160),
+                              height=max(cell * frame[row].n_unique(), 160))
 
 
 def grouped_bars(frame: pl.DataFrame, *, facet: str, x: str, offset: str, value: str, title: str,
