@@ -116,3 +116,14 @@ def test_errors_are_one_line(toy_lake, capsys, args, message):
     assert exit_info.value.code == 1
     err = capsys.readouterr().err
     assert err.startswith("Error: ") and message in err and "Traceback" not in err
+
+
+def test_pr_curve(toy_lake):
+    res = run(toy_lake, "switchhit", "-d", "toy", "-t", "a,b", "--pr-curve", "--no-save", "--format", "csv")
+    assert res.exit_code == 0, res.output
+    head, *body = table(res)
+    assert head == ["system", "threshold", "precision", "recall"]
+    assert {r[0] for r in body} == {"a", "b", "switchhit"}
+    # the final point of every curve is recall 0, precision 1 (sklearn's convention)
+    last = {r[0]: r for r in body}
+    assert all(float(r[2]) == 1.0 and float(r[3]) == 0.0 for r in last.values())

@@ -1,16 +1,11 @@
 -- name: evidence/bin_counts
 -- description: Per technique, model and bin b (all B bins, empty ones included): X_b training
 -- description: queries in the bin, W_b correct and Y_b wrong among them (SPEC 3). Reads
--- description: evidence_calibrated, evidence_training and evidence_calibration.
--- param: bins  the number of bins B (>= 1)
-WITH RECURSIVE bin_ids(bin) AS (
-    SELECT 0
-    UNION ALL
-    SELECT bin + 1 FROM bin_ids WHERE bin + 1 < $bins
-),
-grid AS (
+-- description: evidence_calibrated, evidence_training, evidence_calibration and evidence_bin_ids
+-- description: (bin = 0 .. B-1, registered by evidence.fit_evidence: no recursive CTE, for Spark).
+WITH grid AS (
     SELECT c.technique, c.model, CAST(b.bin AS INTEGER) AS bin
-    FROM evidence_calibration AS c CROSS JOIN bin_ids AS b
+    FROM evidence_calibration AS c CROSS JOIN evidence_bin_ids AS b
 ),
 counts AS (
     SELECT z.technique, z.model, z.bin,

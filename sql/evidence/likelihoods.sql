@@ -15,7 +15,7 @@ WITH raw AS (
            CASE WHEN $likelihood = 'thesis'
                 THEN CASE WHEN b.n_bin > 0 THEN CAST(b.n_match_bin AS DOUBLE) / b.n_bin END
                 ELSE CASE WHEN c.n_match + $alpha * $bins > 0
-                          THEN (b.n_match_bin + $alpha) / (c.n_match + $alpha) END
+                          THEN (b.n_match_bin + $alpha) / (c.n_match + $alpha * $bins) END
            END AS lm,
            CASE WHEN $likelihood = 'thesis'
                 THEN CASE WHEN b.n_bin > 0 THEN CAST(b.n_mismatch_bin AS DOUBLE) / b.n_bin END

@@ -143,7 +143,8 @@ def fit_evidence(engine: Engine, dataset: str, techniques: list[str], config: Ev
     engine.register("evidence_calibration", engine.sql("evidence/calibration"))
     engine.register("evidence_calibrated",
                     engine.sql("evidence/calibrated", calibration=config.calibration, bins=int(config.bins)))
-    engine.register("evidence_bin_counts", engine.sql("evidence/bin_counts", bins=int(config.bins)))
+    engine.register("evidence_bin_ids", pl.DataFrame({"bin": pl.Series(range(config.bins), dtype=pl.Int32)}))
+    engine.register("evidence_bin_counts", engine.sql("evidence/bin_counts"))
     bins = engine.sql("evidence/likelihoods", likelihood=config.likelihood, alpha=float(config.alpha),
                       bins=int(config.bins))
     engine.register("evidence_likelihoods", bins)

@@ -77,6 +77,7 @@ class Prepared:
     queries: pl.DataFrame
     pair_keys: pl.DataFrame | None  # query_id, reference, technique, key  (ranking "query")
     dataset_keys: pl.DataFrame | None  # fold, reference, technique, key    (ranking "dataset")
+    technique_type: pl.Enum  # technique ids as an enum: joins and sorts on small integers
 
 
 def check_techniques(techniques: list[str], *, minimum: int = 1) -> list[str]:
@@ -108,16 +109,18 @@ def ranking_keys(engine: Engine, queries: pl.DataFrame, config: SwitchHitConfig)
     """The ranking keys `config` needs, from the per-query evidence: P(C_AB) per query and
     ordered pair (ratio by `safe_ratio`), or the training folds' C_BA (needs the views
     evidence_values and evidence_training that `fit_evidence` registered)."""
+    enum = pl.Enum(sorted(queries["technique"].unique().to_list()))
+    as_enum = [pl.col("reference").cast(enum), pl.col("technique").cast(enum)]
     pair_keys = dataset_keys = None
     if config.order == "complementarity" and config.ranking == "query":
         engine.register("switching_query_evidence", queries)
         pair_keys = engine.sql("switching/query_complementarity").select(
-            "query_id", "reference", "technique",
-            safe_ratio(pl.col("numerator"), pl.col("denominator")).alias("key"))
+            "query_id", *as_enum, safe_ratio(pl.col("numerator"), pl.col("denominator")).alias("key"))
     elif config.order == "complementarity":
         dataset_keys = engine.sql("switching/dataset_complementarity").select(
-            pl.col("model").alias("fold"), "reference", "technique", pl.col("complementarity").alias("key"))
-    return Prepared(queries=queries, pair_keys=pair_keys, dataset_keys=dataset_keys)
+            pl.col("model").alias("fold"), *as_enum, pl.col("complementarity").alias("key"))
+    return Prepared(queries=queries.with_columns(pl.col("technique").cast(enum)), pair_keys=pair_keys,
+                    dataset_keys=dataset_keys, technique_type=enum)
 
 
 def runs_frame(runs: list[list[str]]) -> pl.DataFrame:
@@ -154,9 +157,10 @@ def _static_tried(long: pl.DataFrame, prepared: Prepared, config: SwitchHitConfi
     primary, or sequential): rank every member once, primary first, then stop at the first
     posterior > theta. One sort over all runs and queries."""
     theta = float(config.threshold)
+    # the primary's key is +inf: ties are broken by pos, and the primary's pos is 0
     ranked = (_with_key(long, prepared, config)
-              .with_columns((pl.col("pos") != 0).alias("_alt"))
-              .sort(["g", "_alt", "key", "pos"], descending=[False, False, True, False]))
+              .with_columns(pl.when(pl.col("pos") == 0).then(math.inf).otherwise(pl.col("key")).alias("key"))
+              .sort(["g", "key", "pos"], descending=[False, True, False]))
     ranked = ranked.with_columns(_step_in_group(ranked["g"]))
     accept = ranked.filter(pl.col("posterior") > theta).group_by("g").agg(pl.col("step").min().alias("accept"))
     return (ranked.join(accept, on="g", how="left")
@@ -197,6 +201,8 @@ def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> p
     Rows are grouped by g = (run, query); a query not accepted anywhere has tried every member,
     so its fallback is the member of highest posterior (ties: lowest pos = input order)."""
     stride = int(prepared.queries.select(pl.col("query_id").max()).item() or 0) + 1
+    runs = runs.with_columns(pl.col("technique").cast(prepared.technique_type),
+                             pl.col("primary").cast(prepared.technique_type))
     long = (runs.join(prepared.queries.select("technique", "query_id", "fold", "posterior", "top1_ref_id", "correct"),
                       on="technique")
             .with_columns((pl.col("run").cast(pl.Int64) * stride + pl.col("query_id")).alias("g"))
@@ -204,7 +210,8 @@ def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> p
     dynamic = config.order == "complementarity" and config.reference == "current"
     tried = (_dynamic_tried if dynamic else _static_tried)(long, prepared, config).sort(["g", "step"])
     summary = tried.group_by("g", maintain_order=True).agg(
-        pl.col("technique").alias("path"), pl.col("decided").first(), pl.col("technique").last().alias("last"))
+        pl.col("technique").cast(pl.String).alias("path"), pl.col("decided").first(),
+        pl.col("technique").last().alias("last"))
     highest = long.group_by("g").agg(pl.col("technique").get(pl.col("posterior").arg_max()).alias("highest"))
     sizes = runs.group_by("run").agg(pl.len().cast(pl.Int32).alias("n_members"))
     ranked_by_query = config.order == "complementarity" and config.ranking == "query"
@@ -217,7 +224,7 @@ def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> p
            .join(sizes, on="run")
            .with_columns(pl.when(pl.col("n_switches") == 0).then(1).otherwise(run_cost).cast(pl.Int32)
                          .alias("techniques_run")))
-    return out.select("run", *DECISION_COLUMNS).sort(["run", "query_id"])
+    return out.with_columns(pl.col("chosen").cast(pl.String)).select("run", *DECISION_COLUMNS).sort(["run", "query_id"])
 
 
 def switchhit_decisions(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig) -> pl.DataFrame:

@@ -10,12 +10,13 @@ from datetime import UTC, datetime
 
 import numpy as np
 import polars as pl
+from scipy.stats import binom
 
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from ..results import write_result
-from .significance import Z_CRITICAL, binomial_p, mcnemar, mcnemar_z
+from .significance import Z_CRITICAL, mcnemar, mcnemar_z
 from .switchhit import SwitchHitConfig, check_techniques, decide, prepare, runs_frame
 
 SYSTEM = "switchhit"
@@ -54,8 +55,7 @@ def switchhit_comparison(engine: Engine, decisions: pl.DataFrame, members: pl.Da
     """SwitchHit vs each member: McNemar (first = switchhit, second = the member) and, with
     `with_metrics`, AUC-PR/EP (members with their top-1 score, SwitchHit with its posterior as
     score); plus the one-line verdict of `verdict`."""
-    sh = decisions.select(pl.lit(SYSTEM).alias("system"), "query_id", "correct", pl.col("posterior").alias("score"))
-    long = pl.concat([members.select(sh.columns).with_columns(pl.col("query_id").cast(sh["query_id"].dtype)), sh])
+    long = _scored(decisions, members)
     if with_metrics:
         from .metrics import system_metrics
 
@@ -74,6 +74,19 @@ def switchhit_comparison(engine: Engine, decisions: pl.DataFrame, members: pl.Da
     order = pl.DataFrame({"system": [*techniques, SYSTEM], "_pos": list(range(len(techniques) + 1))})
     table = order.join(metrics, on="system", how="left").join(tests, on="system", how="left").sort("_pos").drop("_pos")
     return table, verdict(table, techniques)
+
+
+def _scored(decisions: pl.DataFrame, members: pl.DataFrame) -> pl.DataFrame:
+    """(system, query_id, correct, score): members with their top-1 score, SwitchHit with its posterior."""
+    sh = decisions.select(pl.lit(SYSTEM).alias("system"), "query_id", "correct", pl.col("posterior").alias("score"))
+    return pl.concat([members.select(sh.columns).with_columns(pl.col("query_id").cast(sh["query_id"].dtype)), sh])
+
+
+def switchhit_pr_curve(engine: Engine, decisions: pl.DataFrame, members: pl.DataFrame) -> pl.DataFrame:
+    """PR curve points (SPEC 1) of SwitchHit (posterior as score) and of each member."""
+    from .metrics import pr_curve_points
+
+    return pr_curve_points(engine, _scored(decisions, members))
 
 
 def verdict(table: pl.DataFrame, techniques: list[str]) -> str:
@@ -113,7 +126,8 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
     prepared = prepare(engine, dataset, techniques, config)
     runs = runs_frame(lists)
     decisions = decide(prepared, runs, config)
-    alone = prepared.queries.select("technique", "query_id", pl.col("correct").alias("member_correct"))
+    alone = prepared.queries.select(pl.col("technique").cast(pl.String), "query_id",
+                                    pl.col("correct").alias("member_correct"))
     member_n = alone.group_by("technique").agg(pl.col("member_correct").sum().alias("member_n_correct"))
     best = (runs.join(member_n, on="technique")
             .sort(["run", "member_n_correct", "pos"], descending=[False, True, False])
@@ -132,8 +146,7 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
         pl.col("techniques_run").mean().alias("mean_techniques_run"),
     ).sort("run"))
     z = mcnemar_z(per_run["n_first_only"].to_numpy(), per_run["n_second_only"].to_numpy())
-    p = [binomial_p(a, b) for a, b in zip(per_run["n_first_only"].to_list(), per_run["n_second_only"].to_list(),
-                                          strict=True)]
+    p = binomial_p_many(per_run["n_first_only"].to_numpy(), per_run["n_second_only"].to_numpy())
     names = pl.DataFrame({"run": list(range(len(lists))), "primary": [r[0] for r in lists],
                           "techniques": [",".join(r) for r in lists]}, schema_overrides={"run": pl.Int32})
     ranking = (names.join(per_run, on="run")
@@ -151,6 +164,15 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
                        "mean_techniques_run"))
     combos = names.select("run", pl.col("techniques").str.replace_all(",", "+").alias("combination"))
     return ranking, decisions.join(combos, on="run").drop("run")
+
+
+def binomial_p_many(n_first_only: np.ndarray, n_second_only: np.ndarray) -> np.ndarray:
+    """significance.binomial_p element-wise, vectorised: at p = 0.5 the binomial is symmetric,
+    so the exact two-sided p of k in n trials is min(1, 2 * P(X <= min(k, n - k))); 1.0 when
+    n = 0 (tested equal to scipy's binomtest)."""
+    k = np.minimum(n_first_only, n_second_only)
+    n = n_first_only + n_second_only
+    return np.where(n > 0, np.minimum(1.0, 2.0 * binom.cdf(k, np.maximum(n, 1), 0.5)), 1.0)
 
 
 def run_id(techniques: list[str], config: SwitchHitConfig, prefix: str | None = None) -> str:

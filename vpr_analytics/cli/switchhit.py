@@ -16,6 +16,7 @@ from ..analytics.switchhit_report import (
     save_decisions,
     switchhit_combinations,
     switchhit_comparison,
+    switchhit_pr_curve,
     switchhit_summary,
 )
 from ..errors import VprError
@@ -86,6 +87,8 @@ def evidence_command(ctx: Context, dataset: str, technique: str, bins: int, like
               help="sequential: try in list order (thesis Algorithm 1), ignoring --ranking.")
 @click.option("--decisions", "show_decisions", is_flag=True, help="Print the per-query decisions.")
 @click.option("--compare", is_flag=True, help="Print SwitchHit vs each member: McNemar, AUC-PR and EP.")
+@click.option("--pr-curve", "pr_curve", is_flag=True,
+              help="Print the PR curves: SwitchHit's posterior as score, each member's top-1 score.")
 @click.option("--all-combinations", "combo_size", type=int, default=None,
               help="Run every combination of N techniques, each member as primary, ranked by gain.")
 @click.option("--save/--no-save", default=True, show_default=True, help="Write the decisions to the lake.")
@@ -93,7 +96,7 @@ def evidence_command(ctx: Context, dataset: str, technique: str, bins: int, like
 @pass_ctx
 def switchhit_command(ctx: Context, dataset: str, techniques: str | None, threshold: float, folds: int, bins: int,
                       likelihood: str, alpha: float, calibration: str, evidence: str, fold_order: str, seed: int,
-                      ranking: str, reference: str, order: str, show_decisions: bool, compare: bool,
+                      ranking: str, reference: str, order: str, show_decisions: bool, compare: bool, pr_curve: bool,
                       combo_size: int | None, save: bool, fmt: str) -> None:
     """SwitchHit (SPEC 4): primary first, switch while the posterior is <= theta."""
     ds = require_dataset(ctx, dataset)
@@ -120,6 +123,8 @@ def switchhit_command(ctx: Context, dataset: str, techniques: str | None, thresh
     table, line = switchhit_comparison(ctx.engine, decisions, members, techs, with_metrics=compare)
     if show_decisions:
         emit(decisions, fmt)
+    elif pr_curve:
+        emit(switchhit_pr_curve(ctx.engine, decisions, members), fmt, title=f"PR curves on {ds}")
     elif compare:
         emit(table, fmt, title=f"SwitchHit vs its members on {ds} (McNemar: first = switchhit)")
     else:
