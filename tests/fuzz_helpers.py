@@ -14,10 +14,12 @@ import math
 import os
 import pickle
 import resource
+import signal
 import subprocess
 import sys
 import tarfile
 import traceback
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +35,7 @@ from vpr_analytics.cli.main import cli
 from vpr_analytics.errors import VprError
 
 SUBPROCESS_TIMEOUT = 30  # seconds: a run that takes longer counts as a hang
+INPROCESS_TIMEOUT = 30
 SUBPROCESS_MEMORY = 6 << 30  # address-space cap of a fuzzed `vpr` process: no terabyte allocation can succeed
 MAIN = "from vpr_analytics.cli.main import main; main()"
 
@@ -46,13 +49,28 @@ class Outcome:
     error: str | None  # the `Error: ...` text, None on success
 
 
+class Hang(Exception):
+    pass
+
+
+def _alarm(signum: int, frame: object) -> None:
+    raise Hang(f"still running after {INPROCESS_TIMEOUT} s")
+
+
 def invoke(args: list[str]) -> Outcome:
     """`vpr ARGS` in-process on the click group; an exception other than VprError fails the test.
 
     `main()` would print such an exception as `Error: internal error: ...`: that is a parser
-    letting an unexpected exception through, so it is reported here with its traceback.
+    letting an unexpected exception through, so it is reported here with its traceback. A
+    run still going after INPROCESS_TIMEOUT seconds is interrupted and fails the test.
     """
-    result = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=True)
+    previous = signal.signal(signal.SIGALRM, _alarm)
+    signal.setitimer(signal.ITIMER_REAL, INPROCESS_TIMEOUT)
+    try:
+        result = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=True)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
     exc = result.exception
     if exc is None:
         return Outcome(0, result.output, None)
@@ -260,6 +278,14 @@ _ARRAY_PICKLE = pickle.dumps(np.array([_SENTINEL], dtype=object), protocol=0)  #
 assert f"I{_SENTINEL}\n".encode() in _ARRAY_PICKLE
 
 
+def array_pickle(core: bytes, shape: tuple[int, ...] = (1,), fill: object = 1.0) -> bytes:
+    """numpy's own protocol-0 pickle of an object array of `shape`, its first element the opcodes `core`."""
+    arr = np.full(shape, fill, dtype=object)
+    arr.reshape(-1)[0] = _SENTINEL
+    raw = pickle.dumps(arr, protocol=0)
+    return raw.replace(f"I{_SENTINEL}\n".encode(), core, 1)
+
+
 def wrap_in_array(core: bytes, how: str) -> bytes:
     """The call on its own, as an element of a list, or as the element of numpy's own object-array pickle."""
     if how == "bare":
@@ -395,7 +421,8 @@ def tar_bytes(members: list[Member], compression: str = "") -> bytes:
 
 def zip_bytes(members: list[Member]) -> bytes:
     raw = io.BytesIO()
-    with zipfile.ZipFile(raw, "w") as zf:
+    with zipfile.ZipFile(raw, "w") as zf, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # duplicate member names are part of the fuzz
         for m in members:
             info = zipfile.ZipInfo(m.name + ("/" if m.kind == "dir" and not m.name.endswith("/") else ""))
             if m.kind == "symlink":

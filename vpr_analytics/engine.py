@@ -65,7 +65,9 @@ class Engine:
     def _run(self, what: str, text: str, params: dict[str, Any] | None) -> pa.Table:
         start = time.perf_counter()
         try:
-            result = self.con.sql(text, params=params or None).to_arrow_table()
+            relation = self.con.sql(text, params=params or None)
+            # a statement without a result (SET, CREATE, an empty text) gives an empty table
+            result = relation.to_arrow_table() if relation is not None else pa.table({})
         except duckdb.Error as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise SqlError(what, first, text) from exc
@@ -96,6 +98,10 @@ class Engine:
 
 
 def _to_polars(table: pa.Table) -> pl.DataFrame:
-    frame = pl.from_arrow(table)
+    try:
+        frame = pl.from_arrow(table)
+    except (pl.exceptions.PolarsError, pa.ArrowException) as exc:  # e.g. INTERVAL or UNION columns
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise VprError(f"the query result has a column type polars cannot read: {first}") from None
     assert isinstance(frame, pl.DataFrame)
     return frame

@@ -156,8 +156,15 @@ def _check_key(where: str, table: pa.Table, key: tuple[str, ...]) -> None:
 def _parse(path: Path) -> TableSchema:
     try:
         raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as exc:
         raise VprError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return _schema_from(path, raw)
+    except (KeyError, TypeError, AttributeError, ValueError) as exc:  # a key missing or of the wrong type
+        raise VprError(f"{path}: not a table declaration ({type(exc).__name__}: {exc})") from None
+
+
+def _schema_from(path: Path, raw: dict) -> TableSchema:
     known = {"table", "description", "partition_by", "key", "kind", "check_key", "column"}
     unknown = set(raw) - known
     if unknown:

@@ -54,7 +54,11 @@ def parse_sql_file(path: Path, name: str) -> SqlFile:
     params: dict[str, str] = {}
     body_lines = []
     in_header = True
-    for line in path.read_text().splitlines():
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VprError(f"{path}: cannot read the SQL file ({exc})") from None
+    for line in lines:
         stripped = line.strip()
         if in_header and stripped.startswith("--"):
             content = stripped[2:].strip()

@@ -24,6 +24,8 @@ def sql_command(ctx: Context, query: str | None, sql_file: Path | None, fmt: str
             query = sql_file.read_text()
         except OSError as exc:
             raise VprError(f"cannot read {sql_file}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise VprError(f"cannot read {sql_file}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     assert query is not None
     emit(ctx.engine.query(query), fmt)
 

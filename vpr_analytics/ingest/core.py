@@ -6,6 +6,7 @@ Every ingest front end (VPR-Bench trees, matrix files, descriptors, images) ends
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
@@ -20,6 +21,7 @@ from ..lake import Lake, tables_with_dataset
 from ..schema import schema
 from ..slug import slugify
 from .ground_truth import GroundTruth
+from .top_k import check_top_k, score_stats_table, top_k_tables, write_full_scores, write_scratch_ground_truth
 
 CORE_TABLES = ("datasets", "ground_truth", "techniques", "scores", "outcomes")
 
@@ -60,7 +62,8 @@ def check_matrix(m: TechniqueMatrix, gt: GroundTruth) -> np.ndarray:
         )
     if not np.issubdtype(sim.dtype, np.number) or np.issubdtype(sim.dtype, np.complexfloating):
         raise VprError(f"{where}: similarity must be real numbers, got dtype {sim.dtype}")
-    sim32 = sim.astype(np.float32, copy=False)
+    with np.errstate(over="ignore", invalid="ignore"):  # beyond float32's range becomes inf, refused below
+        sim32 = sim.astype(np.float32, copy=False)
     finite = np.isfinite(sim32)
     if not finite.all():
         q, r = np.argwhere(~finite)[0]
@@ -78,7 +81,7 @@ def scores_table(sim: np.ndarray) -> pa.Table:
     })
 
 
-def _technique_row(dataset: str, m: TechniqueMatrix) -> dict[str, Any]:
+def _technique_row(dataset: str, m: TechniqueMatrix, top_k: int | None = None) -> dict[str, Any]:
     return {
         "dataset": dataset,
         "technique": m.technique,
@@ -87,6 +90,7 @@ def _technique_row(dataset: str, m: TechniqueMatrix) -> dict[str, Any]:
         "encode_seconds": m.encode_seconds,
         "match_seconds": m.match_seconds,
         "params": json.dumps(m.params, sort_keys=True, default=str),
+        "top_k": top_k,
     }
 
 
@@ -112,6 +116,7 @@ def ingest(
     replace_dataset: bool = True,
     wait: bool = True,
     notes: list[str] | None = None,
+    top_k: int | None = None,
 ) -> IngestReport:
     """Write `gt` and every technique's matrix as dataset `dataset`, all or nothing.
 
@@ -119,9 +124,15 @@ def ingest(
     is replaced. Otherwise the techniques are added to (or replace their namesakes in) an
     existing dataset, whose GT must be identical; results of that dataset are dropped,
     since they were computed without the new techniques.
+
+    With `top_k` = K, `scores` keeps only each query's K best refs (similarity desc, ties to
+    the lowest ref id); outcomes are still computed from the full matrices (staged in a
+    scratch folder of the transaction, written in query blocks), so they are exact.
+    `score_stats` (min, max, count of each full vector) is written in both modes.
     """
     dataset = slugify(dataset, "dataset")
     notes = list(notes or [])
+    check_top_k(top_k)
     if not techniques:
         raise VprError(f"nothing to ingest into dataset {dataset}: no technique given")
     ids = [slugify(m.technique, "technique") for m in techniques]
@@ -155,13 +166,30 @@ def ingest(
             "gt_kind": gt.kind, "ingested_at": datetime.now(UTC),
         }]), origin=source)
         tx.write("ground_truth", gt.to_arrow(dataset), origin=gt.source)
-        tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m) for m in techniques]), origin=source)
+        tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m, top_k) for m in techniques]),
+                 origin=source)
+        full = tx.staging / "_full_scores" if top_k is not None else tx.staging
         for m, sim in zip(techniques, matrices, strict=True):
-            tx.write("scores", scores_table(sim), origin=m.source,
-                     partition={"dataset": dataset, "technique": m.technique})
+            part = {"dataset": dataset, "technique": m.technique}
+            if top_k is None:
+                tx.write("scores", scores_table(sim), origin=m.source, partition=part)
+                tx.write("score_stats", score_stats_table(sim), origin=m.source, partition=part)
+            else:
+                write_full_scores(full, sim, part)
+                kept, stats = top_k_tables(sim, top_k)
+                tx.write("scores", kept, origin=m.source, partition=part)
+                tx.write("score_stats", stats, origin=m.source, partition=part)
+                del kept, stats
+        if top_k is not None:
+            write_scratch_ground_truth(full, gt.to_arrow(dataset), dataset)
+            if top_k < gt.n_refs:
+                notes.append(f"top-K storage: scores keep each query's {top_k} best of {gt.n_refs} references; "
+                             f"outcomes come from the full matrices")
         checkpoint("ingest.outcomes")
-        with Engine(tx.staging) as eng:
+        with Engine(full) as eng:
             outcomes = eng.arrow("outcomes/outcomes", dataset=dataset)
         tx.write("outcomes", outcomes, origin="outcomes/outcomes")
+        if top_k is not None:
+            shutil.rmtree(full, ignore_errors=True)
         rows = dict(tx.rows)
     return IngestReport(dataset, gt.n_queries, gt.n_refs, ids, rows, notes)

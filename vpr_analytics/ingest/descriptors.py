@@ -38,6 +38,11 @@ def similarity_matrix(queries: np.ndarray, refs: np.ndarray, *, metric: str = "c
         raise VprError(f"descriptor dimensions differ: {query_source} has {queries.shape[1]} per query, "
                        f"{ref_source} has {refs.shape[1]} per reference")
     q64, r64 = queries.astype(np.float64), refs.astype(np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow gives inf scores, refused by the ingest
+        return _blocks(q64, r64, metric, block_bytes)
+
+
+def _blocks(q64: np.ndarray, r64: np.ndarray, metric: str, block_bytes: int) -> np.ndarray:
     if metric == "cosine":
         q64, r64 = _normalised(q64), _normalised(r64)
     r_sq = (r64 * r64).sum(axis=1)

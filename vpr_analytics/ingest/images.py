@@ -123,6 +123,7 @@ def ingest_images(
     use_cache: bool = True,
     replace_dataset: bool = False,
     wait: bool = True,
+    top_k: int | None = None,
 ) -> tuple[IngestReport, list[TechniqueRun]]:
     """Describe and match the dataset's images with each technique and ingest the matrices.
 
@@ -164,7 +165,7 @@ def ingest_images(
         cache[name] = ([(images.queries, q_desc), (images.refs, r_desc)], ext.params_hash, n_new)
         del q_desc, r_desc
     report = ingest(lake, dataset, gt, matrices, source=f"images {images.root}", replace_dataset=replace_dataset,
-                    wait=wait, notes=notes)
+                    wait=wait, notes=notes, top_k=top_k)
     del matrices
     # the ingest may have replaced the dataset, cache partition included: write what is missing or new
     stale = {name: (parts, h) for name, (parts, h, n_new) in cache.items()

@@ -7,6 +7,7 @@ the file's path and the problem; none touches the lake.
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -36,9 +37,10 @@ def _existing(path: Path | str, kinds: tuple[str, ...], what: str) -> tuple[Path
 def pick_key(arrays: dict[str, np.ndarray], key: str | None, source: Path | str, *, prefer: tuple[str, ...] = ()) -> np.ndarray:
     """The array named `key`, else the only array, else the first of `prefer` present."""
     names = sorted(arrays)
+    shown = [n if n.isprintable() else repr(n) for n in names]  # member names are file content: one line
     if key is not None:
         if key not in arrays:
-            raise VprError(f"{source}: no array named {key!r}; it holds: {', '.join(names) or 'nothing'}")
+            raise VprError(f"{source}: no array named {key!r}; it holds: {', '.join(shown) or 'nothing'}")
         return arrays[key]
     if len(names) == 1:
         return arrays[names[0]]
@@ -47,7 +49,7 @@ def pick_key(arrays: dict[str, np.ndarray], key: str | None, source: Path | str,
             return arrays[name]
     if not names:
         raise VprError(f"{source}: holds no arrays")
-    raise VprError(f"{source}: holds several arrays ({', '.join(names)}); choose one with --key")
+    raise VprError(f"{source}: holds several arrays ({', '.join(shown)}); choose one with --key")
 
 
 def _numeric_2d(a: np.ndarray, source: Path | str, what: str) -> np.ndarray:
@@ -55,13 +57,13 @@ def _numeric_2d(a: np.ndarray, source: Path | str, what: str) -> np.ndarray:
     if a.dtype.hasobject:
         try:
             a = a.astype(np.float64)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError, RecursionError):
             raise VprError(f"{source}: the {what} holds non-numeric objects") from None
     if a.ndim != 2:
         raise VprError(f"{source}: the {what} must be a 2-D array, got shape {a.shape}")
     if a.size == 0:
         raise VprError(f"{source}: the {what} is empty (shape {a.shape})")
-    if a.dtype == np.bool_ or not np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.complexfloating):
+    if a.dtype.kind not in "iuf":  # bool, complex, timedelta, strings, records are not scores
         raise VprError(f"{source}: the {what} must hold real numbers, got dtype {a.dtype}")
     return a
 
@@ -114,7 +116,10 @@ def _csv_layout(path: Path) -> tuple[str, bool, list[str]]:
     if not first.strip():
         raise VprError(f"{path}: empty CSV file")
     sep = next((s for s in (",", "\t", ";") if s in first), " ")
-    fields = [f.strip() for f in next(csv.reader([first.strip()], delimiter=sep))]
+    try:
+        fields = [f.strip() for f in next(csv.reader([first.strip()], delimiter=sep))]
+    except csv.Error as exc:
+        raise VprError(f"{path}: not a readable CSV table ({exc})") from None
     if sep == " ":
         fields = first.split()
     header = not all(_is_number(f) for f in fields if f)
@@ -127,7 +132,9 @@ def _read_csv_numbers(path: Path) -> tuple[np.ndarray, list[str] | None]:
     sep, header, fields = _csv_layout(path)
     try:
         if sep == " ":
-            data = np.loadtxt(path, ndmin=2, skiprows=int(header), dtype=np.float64)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # "input contained no data": reported as an empty matrix
+                data = np.loadtxt(path, ndmin=2, skiprows=int(header), dtype=np.float64)
             return data, (fields if header else None)
         frame = pl.read_csv(path, has_header=header, separator=sep, infer_schema_length=0)
         data = frame.select(pl.all().str.strip_chars().cast(pl.Float64, strict=True)).to_numpy()
@@ -148,8 +155,10 @@ def _parquet_matrix(path: Path) -> np.ndarray:
     try:
         table = pq.read_table(path)
     except (pa.ArrowException, OSError) as exc:
-        raise VprError(f"{path}: not a readable Parquet file ({exc})") from None
+        raise VprError(f"{path}: not a readable Parquet file ({_first_line(exc)})") from None
     names = table.column_names
+    if len(set(names)) != len(names):
+        raise VprError(f"{path}: column names repeat: {sorted({n for n in names if names.count(n) > 1})}")
     if {"query_id", "ref_id", "similarity"} <= set(names):
         return _long_to_matrix(table, path)
     for name, typ in zip(names, table.schema.types, strict=True):
@@ -162,8 +171,19 @@ def _parquet_matrix(path: Path) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
 def _long_to_matrix(table: pa.Table, path: Path) -> np.ndarray:
     """Pivot (query_id, ref_id, similarity) rows into a full Q x R matrix; every pair exactly once."""
+    for name, ok in (("query_id", pa.types.is_integer), ("ref_id", pa.types.is_integer),
+                     ("similarity", lambda t: pa.types.is_integer(t) or pa.types.is_floating(t))):
+        typ = table.schema.field(name).type
+        if not ok(typ) or table.column(name).null_count:
+            raise VprError(f"{path}: column {name} is {typ}" + (" with nulls" if ok(typ) else "")
+                           + ", expected integer ids and numeric similarities")
     q = np.asarray(table.column("query_id").to_numpy())
     r = np.asarray(table.column("ref_id").to_numpy())
     s = np.asarray(table.column("similarity").to_numpy(), dtype=np.float64)
@@ -173,10 +193,13 @@ def _long_to_matrix(table: pa.Table, path: Path) -> np.ndarray:
         if not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0:
             raise VprError(f"{path}: column {name} must hold integers >= 0")
     n_q, n_r = int(q.max()) + 1, int(r.max()) + 1
+    message = (f"{path}: long-format scores must hold every (query_id, ref_id) pair of "
+               f"{n_q} x {n_r} exactly once, got {q.size} rows")
+    if q.size != n_q * n_r:  # checked first: then n_q * n_r is small and cannot overflow below
+        raise VprError(message)
     flat = q.astype(np.int64) * n_r + r.astype(np.int64)
-    if flat.size != n_q * n_r or np.unique(flat).size != flat.size:
-        raise VprError(f"{path}: long-format scores must hold every (query_id, ref_id) pair of "
-                       f"{n_q} x {n_r} exactly once, got {flat.size} rows")
+    if np.unique(flat).size != flat.size:
+        raise VprError(message)
     out = np.empty(n_q * n_r, dtype=np.float64)
     out[flat] = s
     return out.reshape(n_q, n_r)
@@ -193,7 +216,7 @@ def vprbench_ground_truth(array: np.ndarray, n_refs: int, source: str) -> Ground
         rows = [[_integer(x) for x in np.asarray(refs if refs is not None else [], dtype=object).reshape(-1)]
                 for refs in a[:, 1]]
         qids = [_integer(q) for q in a[:, 0]]
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError, RecursionError):
         raise VprError(f"{source}: rows must be [integer query_id, [integer ref ids]]") from None
     q = np.repeat(np.asarray(qids, np.int64), [len(r) for r in rows])
     r = np.asarray([x for row in rows for x in row], np.int64)
@@ -202,7 +225,7 @@ def vprbench_ground_truth(array: np.ndarray, n_refs: int, source: str) -> Ground
 
 def _integer(x: object) -> int:
     v = float(x)  # type: ignore[arg-type]
-    if not np.isfinite(v) or v != int(v):
+    if not np.isfinite(v) or v != int(v) or abs(v) >= 2**62:  # beyond any matrix, and int64 range
         raise ValueError(x)
     return int(v)
 
@@ -262,6 +285,9 @@ def _pairs_csv(path: Path, n_queries: int, n_refs: int) -> GroundTruth:
     pairs = data[:, cols]
     if not np.isfinite(pairs).all() or (pairs != np.round(pairs)).any():
         raise VprError(f"{path}: query_id and ref_id must be integers")
+    if (np.abs(pairs) >= 2**31).any():
+        bad = pairs[np.abs(pairs) >= 2**31][0]
+        raise VprError(f"{path}: id {bad:g} is out of range (the scores are {n_queries} x {n_refs})")
     return GroundTruth.from_pairs(pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64), n_queries, n_refs,
                                   kind="pairs_csv", source=str(path))
 
@@ -289,8 +315,8 @@ def _read_mat(path: Path, key: str | None) -> np.ndarray:
         data = scipy.io.loadmat(path)
     except NotImplementedError:  # scipy: "Please use HDF reader for matlab v7.3 files"
         return _read_mat_v73(path, key)
-    except (ValueError, TypeError, OSError, EOFError) as exc:
-        raise VprError(f"{path}: not a readable MATLAB .mat file ({exc})") from None
+    except Exception as exc:  # scipy decoding hostile bytes: MatReadError, zlib.error, ValueError, ...
+        raise VprError(f"{path}: not a readable MATLAB .mat file ({type(exc).__name__}: {_first_line(exc)})") from None
     arrays = {k: v for k, v in data.items() if not k.startswith("__") and isinstance(v, np.ndarray)}
     return pick_key(arrays, key, path)
 

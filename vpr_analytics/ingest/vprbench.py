@@ -23,17 +23,30 @@ MATCHES_FILE = "precomputed_data_corrected.npy"
 DESCRIPTOR = "VPR-Bench precomputed matches (precomputed_data_corrected.npy)"
 
 
+def _shown(name: str) -> str:
+    """A folder name for a message: as is when printable, else its repr (the message stays one line)."""
+    return name if name.isprintable() else repr(name)
+
+
+def _slug_or_none(name: str) -> str | None:
+    """The slug of a folder name, None when the name cannot be one (other folders may sit beside)."""
+    try:
+        return slugify(name)
+    except VprError:
+        return None
+
+
 def _by_slug(parent: Path, name: str, what: str) -> Path:
     """The sub-folder of `parent` whose name slugs to the slug of `name`."""
     if not parent.is_dir():
         raise VprError(f"{parent}: no such folder (is the root a VPR-Bench tree?)")
     want = slugify(name, what)
-    found = sorted(p for p in parent.iterdir() if p.is_dir() and slugify(p.name, what) == want)
+    found = sorted(p for p in parent.iterdir() if p.is_dir() and _slug_or_none(p.name) == want)
     if not found:
-        have = sorted(p.name for p in parent.iterdir() if p.is_dir())
+        have = sorted(_shown(p.name) for p in parent.iterdir() if p.is_dir())
         raise VprError(f"unknown {what} {name!r} under {parent}; it has: {', '.join(have) or 'nothing'}")
     if len(found) > 1:
-        raise VprError(f"{what} {name!r} is ambiguous under {parent}: {', '.join(p.name for p in found)}")
+        raise VprError(f"{what} {name!r} is ambiguous under {parent}: {', '.join(_shown(p.name) for p in found)}")
     return found[0]
 
 
@@ -42,9 +55,12 @@ def technique_folders(matches: Path) -> dict[str, Path]:
     out: dict[str, Path] = {}
     for folder in sorted(p for p in matches.iterdir() if p.is_dir()):
         if (folder / MATCHES_FILE).is_file():
-            tid = slugify(folder.name, "technique")
+            tid = _slug_or_none(folder.name)
+            if tid is None:  # a folder no id can be made from (`_`, `...`) is not a technique
+                continue
             if tid in out:
-                raise VprError(f"{matches}: folders {out[tid].name} and {folder.name} give the same technique id {tid}")
+                raise VprError(f"{matches}: folders {_shown(out[tid].name)} and {_shown(folder.name)} give the same "
+                               f"technique id {tid}")
             out[tid] = folder
     return out
 
@@ -86,12 +102,14 @@ def ingest_vprbench(
     *,
     replace_dataset: bool | None = None,
     wait: bool = True,
+    top_k: int | None = None,
 ) -> IngestReport:
     """Ingest dataset `dataset` of the VPR-Bench tree at `root` (every technique, or those named).
 
     Folder names are matched by slug, so `SPEDTEST` and `spedtest` find the same folder.
     By default all techniques replace the whole dataset; naming techniques adds them to
-    (or replaces them in) a dataset already in the lake with the same GT.
+    (or replaces them in) a dataset already in the lake with the same GT. `top_k`: see
+    `ingest.core.ingest` (top-K storage of `scores`).
     """
     root = Path(root)
     if not root.is_dir():
@@ -131,4 +149,4 @@ def ingest_vprbench(
     if replace_dataset is None:
         replace_dataset = not techniques
     return ingest(lake, matches.name, gt, matrices, source=str(root), replace_dataset=replace_dataset,
-                  wait=wait, notes=notes)
+                  wait=wait, notes=notes, top_k=top_k)
