@@ -159,3 +159,19 @@ def test_snapshot_reads_and_leftovers(make_lake):
     problems = check_lake(lake)
     assert {p.file for p in problems} == {victim}
     assert any("not a readable Parquet file" in p.problem for p in problems)
+
+
+def test_ad_hoc_sql_stays_inside_the_lake(make_lake, tmp_path):
+    from click.testing import CliRunner
+
+    from vpr_analytics.cli.main import cli
+
+    lake = make_lake("d", {"a": np.eye(2)}, [[0], [1]])
+    outside = tmp_path / "exported.csv"
+    runner = CliRunner()
+    ok = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--format", "csv", "SELECT count(*) AS n FROM scores"])
+    assert ok.exit_code == 0 and ok.output.splitlines() == ["n", "4"]
+    refused = runner.invoke(cli, ["--lake", str(lake.root), "sql", f"COPY (SELECT 1) TO '{outside}'"])
+    assert refused.exit_code != 0 and not outside.exists()
+    allowed = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--allow-external", f"COPY (SELECT 1 AS x) TO '{outside}'"])
+    assert allowed.exit_code == 0 and outside.exists()

@@ -52,6 +52,12 @@ class Engine:
             except duckdb.Error as exc:
                 raise SqlError(f"opening table {table.name} of lake {self.root}", str(exc).strip().splitlines()[0], text) from exc
 
+    def restrict_to_lake(self) -> None:
+        """From now on refuse SQL that reads or writes files outside the lake (users' ad hoc SQL)."""
+        root = str(self.root).replace("'", "''") + "/"
+        self.con.execute(f"SET allowed_directories = ['{root}']")
+        self.con.execute("SET enable_external_access = false")
+
     def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
         """Expose an in-memory table to SQL under `name` (replacing any previous one)."""
         arrow = data.to_arrow() if isinstance(data, pl.DataFrame) else data

@@ -13,10 +13,16 @@ from .common import Context, emit, format_option, pass_ctx
 @click.command("sql")
 @click.argument("query", required=False)
 @click.option("--file", "sql_file", type=click.Path(path_type=Path), help="Read the query from a .sql file.")
+@click.option("--allow-external", is_flag=True,
+              help="Let the query read or write files outside the lake (COPY ... TO, read_csv of other files).")
 @format_option
 @pass_ctx
-def sql_command(ctx: Context, query: str | None, sql_file: Path | None, fmt: str) -> None:
-    """Run ad hoc SQL against views named after the lake's tables (scores, outcomes, ...)."""
+def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_external: bool, fmt: str) -> None:
+    """Run ad hoc SQL against views named after the lake's tables (scores, outcomes, ...).
+
+    Queries may only touch files inside the lake unless --allow-external is given, so a
+    .sql file from someone else cannot write elsewhere on the machine.
+    """
     if (query is None) == (sql_file is None):
         raise VprError("give either a QUERY argument or --file q.sql")
     if sql_file is not None:
@@ -27,7 +33,10 @@ def sql_command(ctx: Context, query: str | None, sql_file: Path | None, fmt: str
         except UnicodeDecodeError as exc:
             raise VprError(f"cannot read {sql_file}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     assert query is not None
-    emit(ctx.engine.query(query), fmt)
+    engine = ctx.engine
+    if not allow_external and hasattr(engine, "restrict_to_lake"):
+        engine.restrict_to_lake()
+    emit(engine.query(query), fmt)
 
 
 @click.command("datasets")
