@@ -115,23 +115,50 @@ def _check_link(archive: Path, member: PurePosixPath, target: str) -> None:
 
 
 def safe_unpack(archive: Path, dest: Path) -> None:
-    """Unpack a zip or tar archive into `dest` after checking every member (see module docstring)."""
+    """Unpack a zip or tar archive into `dest` after checking every member (see module docstring).
+
+    The sizes the members declare must fit in the free space of `dest` (a zip bomb or a
+    header claiming terabytes is refused before anything is written); a corrupt archive
+    is a VprError, whatever the decompressor raised.
+    """
     dest.mkdir(parents=True, exist_ok=True)
+    try:
+        _unpack(archive, dest)
+    except VprError:
+        raise
+    except OSError as exc:  # a full disk, or a decompressor's "invalid data stream"
+        raise VprError(f"{archive}: cannot unpack ({exc.strerror or _first_line(exc)})") from None
+    except Exception as exc:  # zipfile / tarfile / zlib / lzma on hostile bytes
+        raise VprError(f"{archive}: corrupt archive ({type(exc).__name__}: {_first_line(exc)})") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
+def _check_space(archive: Path, dest: Path, total: int) -> None:
+    free = shutil.disk_usage(dest).free
+    if total > free:
+        raise VprError(f"{archive}: members declare {total} bytes in all but {dest} has only {free} bytes free")
+
+
+def _unpack(archive: Path, dest: Path) -> None:
     if zipfile.is_zipfile(archive):
         with zipfile.ZipFile(archive) as zf:
             infos = zf.infolist()
             for info in infos:
-                name = _check_name(archive, info.filename)
+                _check_name(archive, info.filename)
                 if stat.S_ISLNK(info.external_attr >> 16):
                     raise VprError(f"{archive}: refuses member {info.filename!r}: symbolic links are not unpacked")
-                del name
+            _check_space(archive, dest, sum(info.file_size for info in infos))  # zipfile stops at file_size
             for info in infos:
                 zf.extract(info, dest)
         return
     try:
         tf = tarfile.open(archive)
     except (tarfile.TarError, OSError) as exc:
-        raise VprError(f"{archive}: neither a zip nor a tar archive ({exc})") from None
+        raise VprError(f"{archive}: neither a zip nor a tar archive ({_first_line(exc)})") from None
     with tf:
         members = tf.getmembers()
         for m in members:
@@ -140,6 +167,7 @@ def safe_unpack(archive: Path, dest: Path) -> None:
                 _check_link(archive, name, m.linkname if m.issym() else "/".join([".."] * (len(name.parts) - 1) + [m.linkname]))
             elif not (m.isfile() or m.isdir()):
                 raise VprError(f"{archive}: refuses member {m.name!r}: special files are not unpacked")
+        _check_space(archive, dest, sum(m.size for m in members if m.isfile()))
         if hasattr(tarfile, "data_filter"):
             tf.extractall(dest, members=members, filter="data")
         else:  # pragma: no cover - Python without extraction filters

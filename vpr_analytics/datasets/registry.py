@@ -91,6 +91,7 @@ def digits_key(path: Path) -> tuple[int, str]:
 
 
 def _fail(origin: str, key: str, message: str) -> VprError:
+    key = key if key.isprintable() else repr(key)  # TOML keys may hold newlines; the message stays one line
     return VprError(f"{origin}: {key}: {message}")
 
 
@@ -101,7 +102,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise VprError(f"{path}: registry file not found") from None
     except OSError as exc:
         raise VprError(f"{path}: cannot read the registry file ({exc.strerror or exc})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:  # RecursionError: nested too deep
         raise VprError(f"{path}: not valid TOML ({exc})") from None
     unknown = set(raw) - {"datasets"}
     if unknown:
@@ -117,6 +118,12 @@ def _strings(origin: str, key: str, value: Any) -> tuple[str, ...]:
     if not isinstance(items, list) or not items or not all(isinstance(v, str) and v for v in items):
         raise _fail(origin, key, f"must be a non-empty string or list of strings, got {value!r}")
     return tuple(items)
+
+
+def _list(origin: str, key: str, value: Any) -> list[Any]:
+    if not isinstance(value, list):
+        raise _fail(origin, key, f"must be a list of tables, got {value!r}")
+    return value
 
 
 def _relative(origin: str, key: str, value: Any) -> str:
@@ -164,7 +171,7 @@ def parse_entry(name: str, raw: dict[str, Any], origin: str) -> DatasetEntry:
         globs=_strings(origin, f"{where}.glob", raw.get("glob", ["*.jpg", "*.jpeg", "*.png"])),
         sort=sort, gt_rule=gt["rule"], gt_file=gt_file, gt_n=gt_n if gt["rule"] == "tolerance" else None,
         params={k: dict(v) for k, v in params.items()},
-        sources=tuple(_source(origin, f"{where}.sources[{i}]", s) for i, s in enumerate(raw.get("sources", []))),
+        sources=tuple(_source(origin, f"{where}.sources[{i}]", s) for i, s in enumerate(_list(origin, f"{where}.sources", raw.get("sources", [])))),
         citation=str(raw.get("citation", "")), thesis=bool(raw.get("thesis", False)), origin=origin,
     )
 
@@ -190,26 +197,40 @@ def user_files(extra: list[Path] | tuple[Path, ...] = ()) -> list[Path]:
 
 
 def load_registry(extra: list[Path] | tuple[Path, ...] = ()) -> dict[str, DatasetEntry]:
-    """Every entry, package first, then VPR_REGISTRY files, then `extra` files (later ones win)."""
-    raw: dict[str, tuple[dict[str, Any], str]] = {}
+    """Every entry, package first, then VPR_REGISTRY files, then `extra` files (later ones win).
+
+    `extends = "NAME"` starts from entry NAME; an entry extending its own name starts from
+    the definition it replaces (a user's file adjusting a package entry).
+    """
+    layers: dict[str, list[tuple[dict[str, Any], str]]] = {}
     for path in [PACKAGE_REGISTRY, *user_files(extra)]:
         for name, table in _read_toml(path).items():
             if not isinstance(table, dict):
                 raise _fail(str(path), f"datasets.{name}", "must be a table")
-            raw[name] = (table, str(path))
-    return {name: parse_entry(name, _resolve(name, raw, ()), origin) for name, (_, origin) in raw.items()}
+            layers.setdefault(name, []).append((table, str(path)))
+    return {name: parse_entry(name, _resolve(name, len(defs) - 1, layers, ()), defs[-1][1])
+            for name, defs in layers.items()}
 
 
-def _resolve(name: str, raw: dict[str, tuple[dict[str, Any], str]], seen: tuple[str, ...]) -> dict[str, Any]:
-    table, origin = raw[name]
-    base_name = table.get("extends")
-    if base_name is None:
+def _resolve(name: str, level: int, layers: dict[str, list[tuple[dict[str, Any], str]]],
+             seen: tuple[tuple[str, int], ...]) -> dict[str, Any]:
+    table, origin = layers[name][level]
+    base = table.get("extends")
+    if base is not None and not isinstance(base, str):
+        raise _fail(origin, f"datasets.{name}.extends", f"must be a dataset name, got {base!r}")
+    if base is None:
         return table
-    if base_name not in raw:
-        raise _fail(origin, f"datasets.{name}.extends", f"no dataset {base_name!r} to extend")
-    if base_name in seen or base_name == name:
-        raise _fail(origin, f"datasets.{name}.extends", f"cycle through {base_name!r}")
-    merged = {k: v for k, v in _resolve(base_name, raw, (*seen, name)).items() if k != "extends"}
+    if base == name:
+        if level == 0:
+            raise _fail(origin, f"datasets.{name}.extends", f"no earlier definition of {base!r} to extend")
+        base_level = level - 1
+    elif base in layers:
+        base_level = len(layers[base]) - 1
+    else:
+        raise _fail(origin, f"datasets.{name}.extends", f"no dataset {base!r} to extend")
+    if (base, base_level) in seen:
+        raise _fail(origin, f"datasets.{name}.extends", f"cycle through {base!r}")
+    merged = {k: v for k, v in _resolve(base, base_level, layers, (*seen, (name, level))).items() if k != "extends"}
     merged.update({k: v for k, v in table.items() if k != "extends"})
     return merged
 

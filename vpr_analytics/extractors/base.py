@@ -42,7 +42,8 @@ class Extractor(ABC):
         self.check_params()
 
     def check_params(self) -> None:
-        """Raise VprError when a combination of parameters cannot work."""
+        """Raise VprError when a combination of parameters cannot work (none by default)."""
+        return None
 
     @property
     def params_hash(self) -> str:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import multiprocessing.context
 import os
 import sys
 from collections.abc import Sequence
@@ -20,6 +22,13 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
         return max(1, os.cpu_count() or 1)
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    """Workers started by a fresh server process: forking a process that runs threads
+    (BLAS, an HTTP server, a test runner) can deadlock the children."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
 def _init_worker() -> None:
@@ -48,7 +57,7 @@ def describe_files(extractor: Extractor, paths: Sequence[Path], *, workers: int 
                 bar.update(len(chunk))
             return _stack(parts)
         pool: Executor = (ThreadPoolExecutor(workers) if extractor.pool == "thread"
-                          else ProcessPoolExecutor(workers, initializer=_init_worker))
+                          else ProcessPoolExecutor(workers, mp_context=_context(), initializer=_init_worker))
         with pool:
             futures = [pool.submit(_describe_chunk, extractor, chunk) for chunk in chunks]
             parts = []
