@@ -68,7 +68,9 @@ def spark_session():
     reason = unavailable_reason()
     if reason:
         pytest.skip(reason)
-    spark = start_session("local[2]")
+    # whole-stage code generation off: on the tiny test tables compiling each plan costs more
+    # than running it (about a third of the suite's time); the results are the same
+    spark = start_session("local[2]", conf={"spark.sql.codegen.wholeStage": "false"})
     yield spark
     spark.stop()
 

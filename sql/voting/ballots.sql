@@ -5,7 +5,10 @@
 -- description: null when the candidate is not on that ballot (it then ranks below every candidate
 -- description: on it), and confidence = the voter's SPEC 5 normalised similarity
 -- description: max((S - min S) / (max S - min S) - 0.001, 0.001) with min/max over the query's full
--- description: similarity vector (a constant vector gives 0.001). Confidence is computed in double and
+-- description: similarity vector, from score_stats (exact under top-K storage too; a constant vector
+-- description: gives 0.001). Top-K storage (ingest --top-k, at least the ballot depth): ballots are
+-- description: exact; a candidate outside a voter's stored refs has no row here (voting/candidates
+-- description: counts it with the lower bound 0.001). Confidence is computed in double and
 -- description: stored as float32: every float32 in [2^-10, 1] is a multiple of 2^-33, so sums of
 -- description: confidences in double are exact in any order and equal sums tie exactly.
 -- description: voter = 1-based position of the technique in $techniques.
@@ -21,10 +24,15 @@ WITH s AS (
 per_list AS (
     -- max(x, n) (DuckDB: the n largest values) gives the K-th largest similarity, so that only the
     -- rows at or above it are sorted; a portable fallback is the window of `ranked` over all of s
-    SELECT voter, query_id, min(similarity) AS sim_min, max(similarity) AS sim_max,
-           list_min(max(similarity, $top_k)) AS kth_similarity
+    SELECT voter, query_id, list_min(max(similarity, $top_k)) AS kth_similarity
     FROM s
     GROUP BY voter, query_id
+),
+span AS (
+    SELECT CAST(list_position($techniques, technique) AS INTEGER) AS voter, query_id,
+           CAST(min_similarity AS DOUBLE) AS sim_min, CAST(max_similarity AS DOUBLE) AS sim_max
+    FROM score_stats
+    WHERE dataset = $dataset AND list_contains($techniques, technique)
 ),
 top AS (
     SELECT s.voter, s.query_id, s.ref_id, s.similarity
@@ -56,5 +64,5 @@ SELECT pr.voter,
                  THEN greatest((pr.similarity - p.sim_min) / (p.sim_max - p.sim_min) - 0.001, 0.001)
                  ELSE 0.001 END AS FLOAT) AS confidence
 FROM profile AS pr
-JOIN per_list AS p ON pr.voter = p.voter AND pr.query_id = p.query_id
+JOIN span AS p ON pr.voter = p.voter AND pr.query_id = p.query_id
 LEFT JOIN ballot AS b ON pr.voter = b.voter AND pr.query_id = b.query_id AND pr.ref_id = b.ref_id

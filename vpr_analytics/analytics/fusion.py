@@ -10,6 +10,12 @@ normalised value is floored to a multiple of 2^-40 before summing, so sums are e
 integers whatever order the engine adds them in, and refs with equal sums tie (lowest ref
 id wins). Values closer than that (or than double precision of the vector's range, which
 the min-max normalisation itself cannot separate) count as equal.
+
+Top-K storage (`ingest --top-k K`): min and max come from `score_stats`, so every stored
+normalised value is exact; a ref outside a technique's top-K counts with the lower bound
+eps. Each fused row says whether that mattered: `match_exact` (the fused match, hence
+`correct`, is provably the full-matrix one) and `score_exact` (fused_score is exact, else a
+lower bound). Both are always true when every fused technique stores whole vectors.
 """
 
 from __future__ import annotations
@@ -72,7 +78,8 @@ def fuse_selection(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps
     """Fuse, for each query, the techniques `selection` names for it (SPEC 5).
 
     Returns one row per query of the selection: query_id, fused_ref_id, fused_score
-    (max of the summed normalised vectors / number fused), n_fused, correct.
+    (max of the summed normalised vectors / number fused), n_fused, correct, match_exact,
+    score_exact (see the module docstring: false only under top-K storage).
     """
     if not 0 < eps < 0.5:
         raise VprError(f"eps must be in (0, 0.5), got {eps}")
@@ -83,6 +90,24 @@ def fuse_selection(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps
 def fuse_fixed(engine: Engine, dataset: str, techniques: list[str], *, eps: float = EPS) -> pl.DataFrame:
     """Fuse the same techniques for every query of `dataset` (e.g. "fuse all")."""
     return fuse_selection(engine, dataset, fixed_selection(dataset_query_ids(engine, dataset), techniques), eps=eps)
+
+
+def exactness_note(fused: pl.DataFrame, system: str = "fusion") -> str | None:
+    """One line when some of `fused`'s rows are bounds (top-K storage), else None.
+
+    It bounds the accuracy the full matrices would give: every exact row counts as it is,
+    every other row could go either way.
+    """
+    n_match = int((~fused["match_exact"]).sum())
+    n_score = int((~fused["score_exact"]).sum())
+    if not n_match and not n_score:
+        return None
+    exact_hits = int((fused["match_exact"] & fused["correct"]).sum())
+    n = fused.height
+    return (f"{system}: top-K storage: the fused match of {n_match} of {n} queries is not provably the "
+            f"full-matrix one (refs outside a technique's top-K count as eps), so the full-matrix accuracy "
+            f"lies in [{exact_hits / n:.4f}, {(exact_hits + n_match) / n:.4f}]; fused_score is a lower bound "
+            f"for {n_score}")
 
 
 def mpf_choice(engine: Engine, dataset: str, candidates: list[str], folds: pl.DataFrame, *,

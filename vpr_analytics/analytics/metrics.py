@@ -165,8 +165,28 @@ def recall_at_n(engine: Engine, dataset: str, ns: Sequence[int] = DEFAULT_NS) ->
 
 
 def mean_average_precision(engine: Engine, dataset: str) -> pl.DataFrame:
-    """mAP of every technique of `dataset`: technique, n_queries_with_gt, map."""
+    """mAP of every technique of `dataset`: technique, n_queries_with_gt, map, map_upper, n_queries_bounded.
+
+    Under top-K storage `map` is the mAP of the stored lists, a lower bound of the full
+    list's, and `map_upper` an upper bound; they are equal (and exact) when
+    n_queries_bounded = 0, as always with full storage (sql/metrics/average_precision.sql).
+    """
     return engine.sql("metrics/average_precision", dataset=dataset)
+
+
+class TopKBoundWarning(UserWarning):
+    """A value is a bound, not exact, because `scores` holds only each query's top K refs."""
+
+
+def warn_map_bounds(maps: pl.DataFrame, dataset: str) -> None:
+    """One TopKBoundWarning naming the techniques whose mAP is a lower bound (top-K storage)."""
+    bounded = maps.filter(pl.col("n_queries_bounded") > 0).sort("technique")
+    if bounded.height:
+        parts = [f"{r['technique']} (map {r['map']:.4f} <= mAP <= {r['map_upper']:.4f}, "
+                 f"{r['n_queries_bounded']} of {r['n_queries_with_gt']} queries with GT refs left out)"
+                 for r in bounded.iter_rows(named=True)]
+        warnings.warn(f"dataset {dataset}: top-K storage: map is the stored lists' mAP, a lower bound, for "
+                      + "; ".join(parts), TopKBoundWarning, stacklevel=3)
 
 
 def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | None = None,
@@ -177,6 +197,8 @@ def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | 
     (R@1 is the accuracy), auc_pr, pr0, rp100, ep, f1_max, map. With the default `ns` these
     are exactly TECHNIQUE_COLUMNS. R@N always divides by all queries (see
     sql/metrics/recall_at_n.sql); `recall_base` selects the PR recall denominator.
+    Under top-K storage everything but mAP is exact (outcomes, hence R@N for every N, come
+    from the full matrix at ingest); mAP is a lower bound, with a TopKBoundWarning.
     """
     check_recall_base(recall_base)
     outcomes = technique_outcomes(engine, dataset, techniques)
@@ -193,7 +215,9 @@ def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | 
     frame = summary.rename({"system": "technique"}).drop("n_correct")
     if wide is not None:
         frame = frame.join(wide, on="technique", how="left")
-    frame = frame.join(mean_average_precision(engine, dataset).select("technique", "map"), on="technique", how="left")
+    maps = mean_average_precision(engine, dataset)
+    warn_map_bounds(maps, dataset)
+    frame = frame.join(maps.select("technique", "map"), on="technique", how="left")
     columns = ["technique", "n_queries", "accuracy", *r_cols, "auc_pr", "pr0", "rp100", "ep", "f1_max", "map"]
     frame = frame.select(columns).sort("technique")
     return undefined_to_nan(frame, "technique", [*r_cols, "map"], context=f"on dataset {dataset}")

@@ -87,6 +87,8 @@ def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHi
     if mpf_size > len(union):
         notes.append(f"MPF fuses all {len(union)} techniques of the units (fewer than --mpf-size {mpf_size})")
     fuse_all = fusion.fuse_fixed(engine, dataset, union, eps=eps)
+    notes += [n for n in (fusion.exactness_note(f, name) for f, name in
+                          ((fused, "switchfuse"), (mpf_fused, "mpf"), (fuse_all, "fuse_all"))) if n]
     alone = technique_outcomes(engine, dataset, union)
 
     outcomes = pl.concat([_outcomes(fused, "switchfuse"), *systems, _outcomes(mpf_fused, "mpf"),

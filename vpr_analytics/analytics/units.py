@@ -76,6 +76,8 @@ def parse_units(text: str, source: str = "units file") -> list[Unit]:
         else:
             where = source
         raise VprError(f"{where}: malformed TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses into nested arrays and tables
+        raise VprError(f"{source}: malformed TOML: arrays or tables nested too deeply") from None
     unknown = [k for k in raw if k != "units"]
     if unknown:
         raise VprError(f"{_where(source, _line_of(text, unknown[0], table=None))}: unknown key {unknown[0]!r} "

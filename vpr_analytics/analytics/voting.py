@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -70,7 +71,21 @@ def check_vote_input(engine: Engine, dataset: str, techniques: Sequence[str], to
         raise VprError(f"unknown technique {unknown[0]!r} in dataset {dataset}; it has: {', '.join(known)}")
     if len(voters) < 2:
         raise VprError(f"voting needs at least two voters (techniques), got {len(voters)}: {', '.join(voters) or 'none'}")
+    check_ballot_depth(engine, dataset, voters, top_k)
     return voters
+
+
+def check_ballot_depth(engine: Engine, dataset: str, voters: Sequence[str], top_k: int) -> None:
+    """Under top-K storage a ballot can be no deeper than the refs stored per query (then it is exact)."""
+    short = engine.query(
+        "SELECT technique, min(n_stored) AS n_stored FROM score_stats WHERE dataset = $dataset "
+        "AND n_stored < least(n_refs, $top_k) GROUP BY technique ORDER BY technique",
+        {"dataset": dataset, "top_k": int(top_k)})
+    short = short.filter(pl.col("technique").is_in(list(voters)))
+    if short.height:
+        t, n = short.row(0)
+        raise VprError(f"ballot depth --top-k {top_k} is deeper than the {n} references stored per query for "
+                       f"technique {t} (ingested with --top-k {n}); vote with --top-k {n} or less, or re-ingest")
 
 
 def build_profile(engine: Engine, dataset: str, voters: list[str], top_k: int) -> tuple[pl.DataFrame, pl.DataFrame]:
@@ -81,6 +96,14 @@ def build_profile(engine: Engine, dataset: str, voters: list[str], top_k: int) -
     engine.register(BALLOTS_VIEW, ballots)
     candidates = engine.sql("voting/candidates", top_k=top_k)
     engine.register(CANDIDATES_VIEW, candidates)
+    bounded = candidates.filter(~pl.col("confidence_exact"))["query_id"].n_unique()
+    if bounded:
+        from .metrics import TopKBoundWarning
+
+        warnings.warn(f"dataset {dataset}: top-K storage: summed confidence (score, and ties broken by it) is a "
+                      f"lower bound for {bounded} of {candidates['query_id'].n_unique()} queries (a candidate "
+                      f"outside a voter's stored refs counts 0.001); ballots, ranks and counts are exact",
+                      TopKBoundWarning, stacklevel=2)
     return ballots, candidates
 
 

@@ -51,6 +51,9 @@ def fuse_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: s
     if not techniques:
         note(f"fusing all {len(chosen)} techniques of {ds}: {', '.join(chosen)}")
     fused = fusion.fuse_fixed(ctx.engine, ds, chosen)
+    bound = fusion.exactness_note(fused, "fuse")
+    if bound:
+        note(bound)
     outcomes = fused.select(pl.lit("fuse").alias("system"), "query_id", "correct", pl.col("fused_score").alias("score"))
     summary = _metrics_quietly(ctx.engine, outcomes)
     row = summary.select("system", pl.lit(chosen, pl.List(pl.String)).alias("techniques"),

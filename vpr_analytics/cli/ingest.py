@@ -17,6 +17,7 @@ from ..ingest.readers import (
     read_matrix,
     to_similarity,
 )
+from ..ingest.top_k import check_top_k
 from .common import Context, note, pass_ctx
 
 PathArg = click.Path(path_type=Path)
@@ -38,6 +39,13 @@ def gt_options(f):  # type: ignore[no-untyped-def]
     f = click.option("--gt", "gt_path", type=PathArg, default=None,
                      help="GT: VPR-Bench .npy, boolean matrix .npy/.npz, or CSV of query_id,ref_id pairs.")(f)
     return f
+
+
+top_k_option = click.option(
+    "--top-k", "top_k", type=int, default=None, metavar="K",
+    help="Keep only each query's K best references in `scores` (similarity desc, ties to the lowest "
+         "ref id); outcomes still come from the full matrix, and score_stats keeps each query's "
+         "min/max/count. Default: the full matrix.")
 
 
 def build_gt(gt_path: Path | None, tolerance: int | None, layout: str, key: str | None,
@@ -64,12 +72,14 @@ def report(rep: IngestReport) -> None:
 @click.option("--dataset", "-d", required=True, help="Dataset folder name (matched by slug: SPEDTEST = spedtest).")
 @click.option("--technique", "-t", "techniques", multiple=True,
               help="Technique folder to load (repeatable; default: every technique found).")
+@top_k_option
 @pass_ctx
-def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[str, ...]) -> None:
+def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[str, ...], top_k: int | None) -> None:
     """Ingest a VPR-Bench tree: ROOT/datasets/NAME GT and ROOT/precomputed_matches/NAME/*."""
     from ..ingest.vprbench import ingest_vprbench
 
-    report(ingest_vprbench(ctx.lake, root, dataset, list(techniques) or None, wait=not ctx.no_wait))
+    check_top_k(top_k)
+    report(ingest_vprbench(ctx.lake, root, dataset, list(techniques) or None, wait=not ctx.no_wait, top_k=top_k))
 
 
 @ingest_group.command("matrix")
@@ -79,11 +89,13 @@ def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[s
 @gt_options
 @click.option("--key", default=None, help="Array of a .npz SCORES file (default: the single one).")
 @click.option("--distance", is_flag=True, help="SCORES are distances (smaller = more similar): negate them.")
+@top_k_option
 @pass_ctx
 def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, gt_path: Path | None,
                    gt_tolerance: int | None, gt_layout: str, gt_key: str | None, key: str | None,
-                   distance: bool) -> None:
+                   distance: bool, top_k: int | None) -> None:
     """Ingest one technique's Q x R score matrix (.npy, .npz, .csv, .parquet)."""
+    check_top_k(top_k)
     matrix = read_matrix(scores, key)
     finite_or_error(matrix, scores, "scores")
     sim, conversion = to_similarity(matrix, distance=distance)
@@ -93,7 +105,7 @@ def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, gt_
     tm = TechniqueMatrix(technique, sim, source=str(scores), descriptor=descriptor,
                          params={"key": key, "distance": distance})
     report(ingest(ctx.lake, dataset, gt, [tm], source=str(scores), replace_dataset=False,
-                  wait=not ctx.no_wait, notes=notes))
+                  wait=not ctx.no_wait, notes=notes, top_k=top_k))
 
 
 @ingest_group.command("descriptors")
@@ -105,11 +117,13 @@ def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, gt_
 @click.option("--metric", type=click.Choice(["cosine", "l2"]), default="cosine", show_default=True,
               help="cosine similarity, or l2 = minus the Euclidean distance.")
 @click.option("--key", default=None, help="Variable of .npz/.mat descriptor files (default: the single one).")
+@top_k_option
 @pass_ctx
 def descriptors_command(ctx: Context, dataset: str, technique: str, queries: Path, refs: Path,
                         gt_path: Path | None, gt_tolerance: int | None, gt_layout: str, gt_key: str | None,
-                        metric: str, key: str | None) -> None:
+                        metric: str, key: str | None, top_k: int | None) -> None:
     """Ingest a technique from query and reference descriptors (similarity computed in blocks)."""
+    check_top_k(top_k)
     from ..ingest.descriptors import similarity_matrix
 
     q = read_descriptors(queries, key)
@@ -122,7 +136,7 @@ def descriptors_command(ctx: Context, dataset: str, technique: str, queries: Pat
                          descriptor=f"descriptors {queries.name} x {refs.name}, {conversion}",
                          params={"metric": metric, "key": key, "dim": int(q.shape[1])})
     report(ingest(ctx.lake, dataset, gt, [tm], source=f"{queries} | {refs}", replace_dataset=False,
-                  wait=not ctx.no_wait, notes=notes))
+                  wait=not ctx.no_wait, notes=notes, top_k=top_k))
 
 
 def register(group: click.Group) -> None:

@@ -62,9 +62,9 @@ def vote_command(ctx: Context, dataset: str, techniques: tuple[str, ...], scheme
         note(f"voting with all {len(voters)} techniques of {ds}: {', '.join(voters)}")
     config = voting.VoteConfig(top_k=top_k, folds=folds, fold_order=fold_order, seed=seed)
     schemes = _schemes(ctx, ds, scheme, folds)
-    per_query = voting.vote_decisions(ctx.engine, ds, voters, schemes, config)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
+        per_query = voting.vote_decisions(ctx.engine, ds, voters, schemes, config)
         summary = voting.vote_summary(ctx.engine, per_query, n_voters=len(voters), top_k=top_k)
     for w in caught:
         note(str(w.message))

@@ -6,7 +6,6 @@ Every ingest front end (VPR-Bench trees, matrix files, descriptors, images) ends
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
@@ -21,7 +20,7 @@ from ..lake import Lake, tables_with_dataset
 from ..schema import schema
 from ..slug import slugify
 from .ground_truth import GroundTruth
-from .top_k import check_top_k, score_stats_table, top_k_tables, write_full_scores, write_scratch_ground_truth
+from .top_k import check_top_k, outcomes_table, score_stats_table, top_k_tables
 
 CORE_TABLES = ("datasets", "ground_truth", "techniques", "scores", "outcomes")
 
@@ -126,8 +125,8 @@ def ingest(
     since they were computed without the new techniques.
 
     With `top_k` = K, `scores` keeps only each query's K best refs (similarity desc, ties to
-    the lowest ref id); outcomes are still computed from the full matrices (staged in a
-    scratch folder of the transaction, written in query blocks), so they are exact.
+    the lowest ref id); outcomes are still computed from the full matrices (in numpy, in
+    blocks of queries: ingest.top_k.outcomes_table), so they are exact.
     `score_stats` (min, max, count of each full vector) is written in both modes.
     """
     dataset = slugify(dataset, "dataset")
@@ -168,28 +167,27 @@ def ingest(
         tx.write("ground_truth", gt.to_arrow(dataset), origin=gt.source)
         tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m, top_k) for m in techniques]),
                  origin=source)
-        full = tx.staging / "_full_scores" if top_k is not None else tx.staging
         for m, sim in zip(techniques, matrices, strict=True):
             part = {"dataset": dataset, "technique": m.technique}
             if top_k is None:
                 tx.write("scores", scores_table(sim), origin=m.source, partition=part)
                 tx.write("score_stats", score_stats_table(sim), origin=m.source, partition=part)
             else:
-                write_full_scores(full, sim, part)
                 kept, stats = top_k_tables(sim, top_k)
                 tx.write("scores", kept, origin=m.source, partition=part)
                 tx.write("score_stats", stats, origin=m.source, partition=part)
-                del kept, stats
-        if top_k is not None:
-            write_scratch_ground_truth(full, gt.to_arrow(dataset), dataset)
+        checkpoint("ingest.outcomes")
+        if top_k is None:
+            with Engine(tx.staging) as eng:
+                outcomes = eng.arrow("outcomes/outcomes", dataset=dataset)
+            tx.write("outcomes", outcomes, origin="outcomes/outcomes")
+        else:
+            # the stored rows are trimmed: outcomes come from the full matrices (top_k.outcomes_table)
+            for m, sim in zip(techniques, matrices, strict=True):
+                tx.write("outcomes", outcomes_table(sim, gt.query_ids, gt.ref_ids), origin=m.source,
+                         partition={"dataset": dataset, "technique": m.technique})
             if top_k < gt.n_refs:
                 notes.append(f"top-K storage: scores keep each query's {top_k} best of {gt.n_refs} references; "
                              f"outcomes come from the full matrices")
-        checkpoint("ingest.outcomes")
-        with Engine(full) as eng:
-            outcomes = eng.arrow("outcomes/outcomes", dataset=dataset)
-        tx.write("outcomes", outcomes, origin="outcomes/outcomes")
-        if top_k is not None:
-            shutil.rmtree(full, ignore_errors=True)
         rows = dict(tx.rows)
     return IngestReport(dataset, gt.n_queries, gt.n_refs, ids, rows, notes)

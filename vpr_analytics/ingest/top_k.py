@@ -8,21 +8,19 @@ ingest, the full vector's min, max and count plus the smallest kept similarity
 need for exact min-max normalisation and for bounds on the values they do not see.
 
 Everything here works in blocks of queries, so the extra memory is a few tens of MB
-whatever the matrix size (the caller holds the float32 matrix itself).
+whatever the matrix size (the caller holds the float32 matrix itself): top-K ingest never
+builds the Q x R rows of the full `scores` table, and computes the outcomes (which must see
+every reference) from the matrix directly.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from ..errors import VprError
-from ..lake import partition_path
-from ..schema import schema
 
 BLOCK_CELLS = 1 << 22
 """Matrix cells handled at once (4M cells: ~16 MB of float32, ~50 MB of temporaries)."""
@@ -38,9 +36,9 @@ def check_top_k(top_k: int | None) -> None:
         raise VprError(f"--top-k must be at least 1 (the number of best references kept per query), got {top_k}")
 
 
-def query_blocks(n_queries: int, n_refs: int, cells: int = BLOCK_CELLS) -> Iterator[tuple[int, int]]:
-    """(start, stop) ranges of queries covering 0..Q-1, about `cells` matrix cells each."""
-    step = max(1, cells // max(n_refs, 1))
+def query_blocks(n_queries: int, n_refs: int, cells: int | None = None) -> Iterator[tuple[int, int]]:
+    """(start, stop) ranges of queries covering 0..Q-1, about `cells` (default BLOCK_CELLS) cells each."""
+    step = max(1, (BLOCK_CELLS if cells is None else cells) // max(n_refs, 1))
     for start in range(0, n_queries, step):
         yield start, min(start + step, n_queries)
 
@@ -108,37 +106,47 @@ def top_k_tables(sim: np.ndarray, k: int) -> tuple[pa.Table, pa.Table]:
     return _concat(kept), _concat(stats)
 
 
-def write_full_scores(root: Path, sim: np.ndarray, partition: dict[str, str]) -> None:
-    """Write the whole matrix as a `scores` partition of the scratch lake `root`, block by block.
+def outcomes_table(sim: np.ndarray, gt_query_ids: np.ndarray, gt_ref_ids: np.ndarray) -> pa.Table:
+    """The file columns of `outcomes` for one full matrix, computed in numpy, block by block.
 
-    Only the ingest's outcome pass reads it (so outcomes see every reference); it is never
-    committed.
+    The same definitions as sql/outcomes/outcomes.sql (which computes them in full storage;
+    tests/test_topk.py checks the two agree): top-1 = first maximum (ties to the lowest
+    ref id), top-2 score = max over the other refs (null when R = 1), correct = top-1 in
+    GT(q), first_correct_rank = 1 + refs ranked above the best-ranked GT ref in the order
+    (similarity desc, ref_id asc), null for an empty GT. Top-K ingest uses it so that
+    outcomes see every reference without writing or scanning the full matrix again.
     """
-    spec = schema("scores")
-    folder = root / partition_path(spec, partition)
-    folder.mkdir(parents=True, exist_ok=True)
-    file_schema = spec.arrow_schema(with_partitions=False)
-    r = sim.shape[1]
-    try:
-        with pq.ParquetWriter(folder / "part-0.parquet", file_schema) as writer:
-            for start, stop in query_blocks(*sim.shape):
-                n = stop - start
-                writer.write_table(pa.table({
-                    "query_id": pa.array(np.repeat(np.arange(start, stop, dtype=np.int32), r)),
-                    "ref_id": pa.array(np.tile(np.arange(r, dtype=np.int32), n)),
-                    "similarity": pa.array(sim[start:stop].reshape(-1)),
-                }, schema=file_schema), row_group_size=1 << 20)
-    except OSError as exc:
-        raise VprError(f"cannot write {folder}: {exc.strerror or exc}") from None
-
-
-def write_scratch_ground_truth(root: Path, gt: pa.Table, dataset: str) -> None:
-    """The GT beside the full scores in the scratch lake `root` (the outcome pass joins it)."""
-    spec = schema("ground_truth")
-    folder = root / partition_path(spec, {"dataset": dataset})
-    folder.mkdir(parents=True, exist_ok=True)
-    cols = [c.name for c in spec.file_columns]
-    try:
-        pq.write_table(gt.select(cols).cast(spec.arrow_schema(with_partitions=False)), folder / "part-0.parquet")
-    except OSError as exc:
-        raise VprError(f"cannot write {folder}: {exc.strerror or exc}") from None
+    n_q, n_r = sim.shape
+    gq = np.asarray(gt_query_ids, dtype=np.int64)
+    gr = np.asarray(gt_ref_ids, dtype=np.int64)
+    parts = []
+    for start, stop in query_blocks(n_q, n_r):
+        block = sim[start:stop]
+        n = stop - start
+        rows = np.arange(n)
+        top1 = block.argmax(axis=1)
+        top1_score = block[rows, top1]
+        if n_r > 1:
+            rest = block.copy()
+            rest[rows, top1] = -np.inf
+            top2 = pa.array(rest.max(axis=1))
+            del rest
+        else:
+            top2 = pa.nulls(n, pa.float32())
+        mask = np.zeros(block.shape, dtype=bool)
+        sel = (gq >= start) & (gq < stop)
+        mask[gq[sel] - start, gr[sel]] = True
+        has_gt = mask.any(axis=1)
+        best = np.where(mask, block, -np.inf).argmax(axis=1)  # best-ranked GT ref: first max
+        best_sim = block[rows, best]
+        above = (block > best_sim[:, None]).sum(axis=1) + (
+            (block == best_sim[:, None]) & (np.arange(n_r) < best[:, None])).sum(axis=1)
+        parts.append(pa.table({
+            "query_id": pa.array(np.arange(start, stop, dtype=np.int32)),
+            "top1_ref_id": pa.array(top1.astype(np.int32)),
+            "top1_score": pa.array(top1_score),
+            "top2_score": top2,
+            "correct": pa.array(mask[rows, top1]),
+            "first_correct_rank": pa.array((1 + above).astype(np.int32), mask=~has_gt),
+        }))
+    return pa.concat_tables(parts)
