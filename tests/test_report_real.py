@@ -17,10 +17,11 @@ from vpr_analytics.analytics import metrics
 from vpr_analytics.cli.main import cli
 from vpr_analytics.cli.pipeline import run_analyses
 from vpr_analytics.engine import Engine
-from vpr_analytics.lake import Lake
+from vpr_analytics.lake import Lake, tables_with_dataset
 from vpr_analytics.report.build import build_sections, write_report
 from vpr_analytics.report.data import ReportData
 from vpr_analytics.report.items import TableItem
+from vpr_analytics.schema import schema
 
 DATASETS = ["corridor", "spedtest"]
 
@@ -28,6 +29,12 @@ DATASETS = ["corridor", "spedtest"]
 def analysed_copy(real_lake: Lake, target: Path) -> Lake:
     """A copy of the session's real lake (left untouched for other tests) with every analysis run."""
     shutil.copytree(real_lake.root, target, ignore=shutil.ignore_patterns(".lock"))
+    copy = Lake(target)
+    with copy.transaction() as tx:  # other tests may have stored results in the shared lake: start clean
+        for table in tables_with_dataset():
+            if schema(table).kind == "result":
+                for ds in DATASETS:
+                    tx.replace(table, dataset=ds)
     for ds in DATASETS:
         run_analyses(target, ds)
     return Lake(target)

@@ -242,7 +242,7 @@ def test_fusion_bounds_and_flags_match_reference(tmp_path_factory, case):
         full_ref, full_score = fref.fuse_vectors(vectors)
         if row["match_exact"]:
             assert row["fused_ref_id"] == full_ref
-        if row["score_exact"]:
+        if row["match_exact"] and row["score_exact"]:  # the chosen ref's score is exact, and it is the winner
             assert row["fused_score"] == pytest.approx(full_score, abs=1e-11)
         assert row["fused_score"] <= full_score + 1e-11  # a lower bound in any case
         if k >= vectors[0].size:

@@ -100,6 +100,10 @@ class TableSchema:
         """
         where = f"table {self.name}" + (f" ({origin})" if origin else "")
         expected = [c.name for c in self.file_columns] if constants is not None else self.column_names
+        # a nullable column the writer does not know about (declared later) is stored as null
+        for name in expected:
+            if name not in table.column_names and self.column(name).nullable:
+                table = table.append_column(name, pa.nulls(table.num_rows, self.column(name).arrow_type))
         missing = [c for c in expected if c not in table.column_names]
         extra = [c for c in table.column_names if c not in expected]
         if missing or extra:
