@@ -33,8 +33,8 @@ WRITER = textwrap.dedent(
 ).format(n=N_TECH)
 
 # (checkpoint, how many times it is reached by one ingest of N_TECH techniques)
-# files written: datasets 1, ground_truth 1, techniques N, scores N, outcomes N
-N_FILES = 2 + 3 * N_TECH
+# files written: datasets 1, ground_truth 1, techniques N, scores N, score_stats N, outcomes N
+N_FILES = 2 + 4 * N_TECH
 POINTS = (
     [("lake.write", i) for i in range(1, N_FILES + 1)]
     + [("ingest.outcomes", 1)]

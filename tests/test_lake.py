@@ -175,3 +175,22 @@ def test_ad_hoc_sql_stays_inside_the_lake(make_lake, tmp_path):
     assert refused.exit_code != 0 and not outside.exists()
     allowed = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--allow-external", f"COPY (SELECT 1 AS x) TO '{outside}'"])
     assert allowed.exit_code == 0 and outside.exists()
+
+
+def test_check_recomputes_outcomes_with_sql(make_lake):
+    import pyarrow.parquet as pq
+
+    from vpr_analytics.lake_check import check_outcomes
+
+    rng = np.random.default_rng(3)
+    # integer scores: many ties, so the SQL and the ingest's numpy path must agree on every tie rule
+    lake = make_lake("d", {"a": rng.integers(0, 3, (6, 5)), "b": rng.integers(0, 3, (6, 5))},
+                     [[0], [1, 2], [], [3], [4], [0, 4]])
+    assert check_outcomes(lake) == []
+    # tamper with one stored outcome (keeping the manifest's hash in step), and it is named
+    victim = next(f for f in lake.manifest().files if f.startswith("outcomes/") and "technique=b" in f)
+    table = pq.read_table(lake.root / victim)
+    flipped = table.set_column(table.schema.get_field_index("correct"), "correct",
+                               pa.array([not v for v in table.column("correct").to_pylist()]))
+    pq.write_table(flipped, lake.root / victim)
+    assert [p.file for p in check_outcomes(lake)] == ["outcomes/dataset=d/technique=b"]

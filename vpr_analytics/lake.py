@@ -23,7 +23,7 @@ import shutil
 import sys
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -287,6 +287,33 @@ class Transaction:
             key = part.row(0, named=True)
             values = {c: key[c] for c in spec.partition_by}
             self._write_file(spec, partition_path(spec, values), part.to_arrow())
+
+    def write_batches(self, table: str, batches: Iterable[pa.Table], *, partition: dict[str, str],
+                      origin: str = "") -> None:
+        """Stage one partition file from `batches` (each checked like `write`), a row group at a time.
+
+        Keeps memory to one batch for tables too large to build whole (full score matrices).
+        """
+        spec = schema(table)
+        if set(partition) != set(spec.partition_by):
+            raise VprError(f"table {spec.name}: partition must give {list(spec.partition_by)}")
+        rel = partition_path(spec, partition)
+        folder = self.staging / rel
+        folder.mkdir(parents=True, exist_ok=True)
+        name = f"part-{self.id}-{len(self._staged)}.parquet"
+        checkpoint("lake.write")
+        file_schema = spec.arrow_schema(with_partitions=False)
+        rows = 0
+        try:
+            with pq.ParquetWriter(folder / name, file_schema) as writer:
+                for batch in batches:
+                    batch = spec.conform(batch, origin=origin, constants=partition)
+                    writer.write_table(batch, row_group_size=1 << 20)
+                    rows += batch.num_rows
+        except OSError as exc:
+            raise VprError(f"cannot write {folder / name}: {exc.strerror or exc}") from None
+        self._staged[str(rel / name)] = {"rows": rows, "sha256": file_sha256(folder / name)}
+        self.rows[spec.name] = self.rows.get(spec.name, 0) + rows
 
     def _write_file(self, spec: TableSchema, rel: Path, arrow: pa.Table) -> None:
         folder = self.staging / rel

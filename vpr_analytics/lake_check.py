@@ -52,6 +52,33 @@ def check_lake(lake: Lake, *, hashes: bool = True) -> list[Problem]:
     return problems
 
 
+def check_outcomes(lake: Lake) -> list[Problem]:
+    """Recompute outcomes with sql/outcomes/outcomes.sql from the stored scores and compare.
+
+    Only techniques stored in full qualify (top-K storage cannot reproduce them).
+    """
+    import polars as pl
+
+    from .engine import Engine
+
+    out: list[Problem] = []
+    with Engine(lake.root) as eng:
+        full = eng.query("SELECT dataset, technique FROM techniques WHERE top_k IS NULL ORDER BY ALL").rows()
+        datasets = sorted({d for d, _ in full})
+        for dataset in datasets:
+            techs = [t for d, t in full if d == dataset]
+            again = eng.sql("outcomes/outcomes", dataset=dataset).filter(pl.col("technique").is_in(techs))
+            stored = eng.query("SELECT * FROM outcomes WHERE dataset = $d ORDER BY technique, query_id", {"d": dataset})
+            stored = stored.filter(pl.col("technique").is_in(techs))
+            for tech in techs:
+                a = again.filter(pl.col("technique") == tech).sort("query_id")
+                b = stored.filter(pl.col("technique") == tech).sort("query_id")
+                if not a.equals(b):
+                    out.append(Problem(f"outcomes/dataset={dataset}/technique={tech}",
+                                       "differs from the outcomes recomputed from the stored scores"))
+    return out
+
+
 def _check_id_ranges(lake: Lake) -> list[Problem]:
     """GT and score ids within each dataset's 0..Q-1 and 0..R-1."""
     from .engine import Engine

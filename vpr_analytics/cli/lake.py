@@ -7,7 +7,7 @@ import sys
 import click
 
 from ..errors import VprError
-from ..lake_check import check_lake
+from ..lake_check import check_lake, check_outcomes
 from .common import Context, pass_ctx
 
 
@@ -18,12 +18,16 @@ def lake_group() -> None:
 
 @lake_group.command("check")
 @click.option("--no-hashes", is_flag=True, help="Skip re-hashing file contents (faster).")
+@click.option("--outcomes", "recompute", is_flag=True,
+              help="Also recompute outcomes from the stored scores (sql/outcomes/outcomes.sql) and compare.")
 @pass_ctx
-def check_command(ctx: Context, no_hashes: bool) -> None:
+def check_command(ctx: Context, no_hashes: bool, recompute: bool) -> None:
     """Verify every file against the manifest (rows, hashes) and data_schema/, and id ranges."""
     if not ctx.lake.exists():
         raise VprError(f"no lake at {ctx.lake_root}")
     problems = check_lake(ctx.lake, hashes=not no_hashes)
+    if recompute and not problems:
+        problems = check_outcomes(ctx.lake)
     manifest = ctx.lake.manifest()
     for p in problems:
         click.echo(f"DAMAGED {p.file}: {p.problem}")

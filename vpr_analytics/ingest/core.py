@@ -6,6 +6,7 @@ Every ingest front end (VPR-Bench trees, matrix files, descriptors, images) ends
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
@@ -70,11 +71,18 @@ def check_matrix(m: TechniqueMatrix, gt: GroundTruth) -> np.ndarray:
     return sim32
 
 
-def scores_table(sim: np.ndarray) -> pa.Table:
-    """The file columns of `scores` for one matrix (partition columns are passed separately)."""
+def scores_batches(sim: np.ndarray, rows_per_batch: int = 1 << 22) -> Iterator[pa.Table]:
+    """`scores_table` in slices of whole queries, so the id columns never exist for the whole matrix."""
+    step = max(1, rows_per_batch // max(sim.shape[1], 1))
+    for lo in range(0, sim.shape[0], step):
+        yield scores_table(sim[lo:lo + step], first_query=lo)
+
+
+def scores_table(sim: np.ndarray, first_query: int = 0) -> pa.Table:
+    """The file columns of `scores` for matrix rows `first_query`.. (partition columns go separately)."""
     q, r = sim.shape
     return pa.table({
-        "query_id": pa.array(np.repeat(np.arange(q, dtype=np.int32), r)),
+        "query_id": pa.array(np.repeat(np.arange(first_query, first_query + q, dtype=np.int32), r)),
         "ref_id": pa.array(np.tile(np.arange(r, dtype=np.int32), q)),
         "similarity": pa.array(sim.reshape(-1)),
     })
@@ -170,22 +178,20 @@ def ingest(
         for m, sim in zip(techniques, matrices, strict=True):
             part = {"dataset": dataset, "technique": m.technique}
             if top_k is None:
-                tx.write("scores", scores_table(sim), origin=m.source, partition=part)
+                tx.write_batches("scores", scores_batches(sim), origin=m.source, partition=part)
                 tx.write("score_stats", score_stats_table(sim), origin=m.source, partition=part)
             else:
                 kept, stats = top_k_tables(sim, top_k)
                 tx.write("scores", kept, origin=m.source, partition=part)
                 tx.write("score_stats", stats, origin=m.source, partition=part)
         checkpoint("ingest.outcomes")
-        if top_k is None:
-            with Engine(tx.staging) as eng:
-                outcomes = eng.arrow("outcomes/outcomes", dataset=dataset)
-            tx.write("outcomes", outcomes, origin="outcomes/outcomes")
-        else:
-            # the stored rows are trimmed: outcomes come from the full matrices (top_k.outcomes_table)
-            for m, sim in zip(techniques, matrices, strict=True):
-                tx.write("outcomes", outcomes_table(sim, gt.query_ids, gt.ref_ids), origin=m.source,
-                         partition={"dataset": dataset, "technique": m.technique})
+        # outcomes from the matrices in memory, block by block: the same definitions as
+        # sql/outcomes/outcomes.sql (which `vpr lake check --outcomes` runs over the stored
+        # scores to verify them), without a second pass over Q x R rows in a query engine
+        for m, sim in zip(techniques, matrices, strict=True):
+            tx.write("outcomes", outcomes_table(sim, gt.query_ids, gt.ref_ids), origin=m.source,
+                     partition={"dataset": dataset, "technique": m.technique})
+        if top_k is not None:
             if top_k < gt.n_refs:
                 notes.append(f"top-K storage: scores keep each query's {top_k} best of {gt.n_refs} references; "
                              f"outcomes come from the full matrices")
