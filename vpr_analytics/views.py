@@ -15,6 +15,19 @@ def _quote_path(path: Path) -> str:
     return "'" + str(path).replace("'", "''") + "'"
 
 
+def _file_columns(files: list[Path]) -> set[str]:
+    """Column names found in any of the files (Parquet footers only; unreadable files are skipped)."""
+    import pyarrow.parquet as pq
+
+    names: set[str] = set()
+    for f in files:
+        try:
+            names.update(pq.read_schema(f).names)
+        except (OSError, ValueError):  # `vpr lake check` names damaged files; reading reports them
+            continue
+    return names
+
+
 def view_sql(table: TableSchema, root: Path, manifest: Manifest | None = None) -> str:
     """A SELECT over the table's Parquet files, or an empty typed SELECT.
 
@@ -28,6 +41,12 @@ def view_sql(table: TableSchema, root: Path, manifest: Manifest | None = None) -
     if manifest is not None:
         files = [root / f for f in manifest.table_files(table.name)]
         if files:
+            present = _file_columns(files) | set(table.partition_by)
+            cols = ", ".join(
+                f'CAST("{c.name}" AS {c.duckdb_type}) AS "{c.name}"' if c.name in present
+                else f'CAST(NULL AS {c.duckdb_type}) AS "{c.name}"'  # declared after every file was written
+                for c in table.columns
+            )
             listed = ", ".join(_quote_path(f) for f in files)
             return f"SELECT {cols} FROM read_parquet([{listed}]{hive})"
     else:

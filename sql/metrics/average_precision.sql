@@ -20,17 +20,24 @@ ap_lists AS (
     FROM score_stats AS st JOIN ap_n_relevant AS n ON st.query_id = n.query_id
     WHERE st.dataset = $dataset
 ),
-ap_ranked AS (
-    SELECT s.technique, s.query_id, s.ref_id,
-           row_number() OVER (PARTITION BY s.technique, s.query_id ORDER BY s.similarity DESC, s.ref_id ASC) AS ref_rank
-    FROM scores AS s
-    WHERE s.dataset = $dataset AND s.query_id IN (SELECT query_id FROM ap_n_relevant)
+-- rank of each stored GT ref = 1 + the stored refs ranked above it; counting beats sorting every list
+ap_gt_scores AS (
+    SELECT s.technique, s.query_id, s.ref_id, s.similarity
+    FROM scores AS s JOIN ap_gt AS g ON s.query_id = g.query_id AND s.ref_id = g.ref_id
+    WHERE s.dataset = $dataset
+),
+ap_gt_rank AS (
+    SELECT g.technique, g.query_id, g.ref_id,
+           1 + count(*) FILTER (WHERE s.similarity > g.similarity
+                                   OR (s.similarity = g.similarity AND s.ref_id < g.ref_id)) AS ref_rank
+    FROM ap_gt_scores AS g
+    JOIN scores AS s ON s.dataset = $dataset AND s.technique = g.technique AND s.query_id = g.query_id
+    GROUP BY g.technique, g.query_id, g.ref_id
 ),
 ap_hits AS (
-    SELECT r.technique, r.query_id, r.ref_id, r.ref_rank,
-           row_number() OVER (PARTITION BY r.technique, r.query_id ORDER BY r.ref_rank) AS n_relevant_so_far
-    FROM ap_ranked AS r
-    JOIN ap_gt AS g ON r.query_id = g.query_id AND r.ref_id = g.ref_id
+    SELECT technique, query_id, ref_id, ref_rank,
+           row_number() OVER (PARTITION BY technique, query_id ORDER BY ref_rank) AS n_relevant_so_far
+    FROM ap_gt_rank
 ),
 ap_found AS (
     SELECT technique, query_id, sum(CAST(n_relevant_so_far AS DOUBLE) / ref_rank) AS precision_sum,
