@@ -9,7 +9,9 @@ DATASET ?=
 TECHNIQUES ?=
 export VPR_LAKE := $(LAKE)
 
-.PHONY: install test test-spark browser lint ingest report bench contract clean
+.PHONY: install test test-spark test-parity browser lint ingest report bench contract clean
+
+SPARK_STAMP := $(VENV)/.installed-spark
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,12 +21,23 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+$(SPARK_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,spark]'
+	touch $(SPARK_STAMP)
+
 # the report's browser test needs Debian's chromium; without it (no root, no apt) that test skips
 browser:
 	@command -v chromium >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) || echo "chromium not installed: the browser test will skip"
 
 test: $(STAMP) browser
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not spark"
+
+# the parity suite: every statistic and analysis on DuckDB and on Spark (installs the spark extra; Java 17)
+test-parity: $(SPARK_STAMP)
+	$(BIN)/python -m pytest -q -m spark
+
+# the whole suite on DuckDB, then the parity suite
+test-spark: test test-parity
 
 lint: $(STAMP)
 	$(BIN)/ruff check vpr_analytics tests bench

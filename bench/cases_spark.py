@@ -16,7 +16,7 @@ from vpr_analytics.analytics.voting import VoteConfig, vote_decisions
 from vpr_analytics.engine import Engine
 
 from .data import spedtest_lake
-from .harness import Row, compare
+from .harness import Row, compare, shape
 
 VOTERS = ["alexnet_vpr", "amosnet", "calc", "cohog", "hog", "hybridnet", "netvlad", "regionvlad"]
 
@@ -61,11 +61,16 @@ def bench_spark() -> list[Row]:
         def borda(engine: Any) -> pl.DataFrame:
             return vote_decisions(engine, "spedtest", VOTERS, ["borda"], VoteConfig(top_k=10))
 
-        data = "SPEDTEST 607 queries x 607 refs, 10 techniques"
+        with Engine(lake.root) as engine:
+            q, r = engine.query("SELECT n_queries, n_refs FROM datasets WHERE dataset = 'spedtest'").row(0)
+            n_tech = engine.query("SELECT count(*) AS n FROM techniques WHERE dataset = 'spedtest'")["n"][0]
+        data = shape("spedtest", q, r, n_tech)
+        none = {"spark_local": None}  # no target: Spark local is the small-data price of scaling out
         rows = compare("complementarity all pairs", data, on_duckdb(pairs), {"spark_local": on_spark(pairs)},
-                       repeat=3, check=_same, extra={"pairs": 90})
-        rows += compare("vote borda (8 voters, K=10)", data, on_duckdb(borda), {"spark_local": on_spark(borda)},
-                        repeat=3, check=_same, extra={"voters": len(VOTERS), "top_k": 10})
+                       check=_same, extra={"pairs": n_tech * (n_tech - 1), "spark_master": "local[2]"}, targets=none)
+        rows += compare("vote borda", data, on_duckdb(borda), {"spark_local": on_spark(borda)},
+                        check=_same, extra={"voters": len(VOTERS), "top_k": 10, "spark_master": "local[2]"},
+                        targets=none)
         return rows
     finally:
         spark.stop()

@@ -22,6 +22,7 @@ import os
 import re
 import shutil
 import time
+import warnings
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -83,7 +84,11 @@ def start_session(master: str = DEFAULT_MASTER, *, app_name: str = "vpr-analytic
         raise VprError(reason)
     from pyspark.sql import SparkSession
 
+    # PySpark 4 warns about pandas >= 3 on first use; the engine moves data as Arrow, not pandas
+    warnings.filterwarnings("ignore", message="PySpark does not yet fully support pandas", category=FutureWarning)
     settings = {**SESSION_CONF, **(LOCAL_CONF if master.startswith("local") else {}), **(conf or {})}
+    if log_level in ("FATAL", "OFF", "ERROR"):  # the driver JVM's own start-up chatter, before setLogLevel
+        settings.setdefault("spark.driver.extraJavaOptions", f"-Dlog4j2.configurationFile=file:{_quiet_log4j()}")
     builder = SparkSession.builder.master(master).appName(app_name)
     for key, value in settings.items():
         builder = builder.config(key, value)
@@ -96,6 +101,28 @@ def start_session(master: str = DEFAULT_MASTER, *, app_name: str = "vpr-analytic
     for name in _QUIET_LOGGERS:  # a failing statement becomes one SqlError carrying the Spark SQL
         logging.getLogger(name).disabled = log_level in ("FATAL", "OFF")
     return spark
+
+
+_LOG4J = """rootLogger.level = error
+rootLogger.appenderRef.stderr.ref = stderr
+appender.console.type = Console
+appender.console.name = stderr
+appender.console.target = SYSTEM_ERR
+appender.console.layout.type = PatternLayout
+appender.console.layout.pattern = %d{yy/MM/dd HH:mm:ss} %p %c{1}: %m%n
+"""
+
+
+def _quiet_log4j() -> Path:
+    """A log4j2 configuration showing only errors (written once to the temp folder)."""
+    import tempfile
+
+    path = Path(tempfile.gettempdir()) / "vpr-analytics-spark-log4j2.properties"
+    if not path.exists() or path.read_text() != _LOG4J:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(_LOG4J)
+        os.replace(tmp, path)
+    return path
 
 
 class SparkEngine:
@@ -111,7 +138,7 @@ class SparkEngine:
 
     def __init__(self, root: Path | str, *, master: str = DEFAULT_MASTER, spark: Any = None,
                  threads: int | None = None, conf: dict[str, str] | None = None, log_level: str = "FATAL"):
-        self.root: Path | str = root.rstrip("/") if _is_uri(root) else Path(root).resolve()
+        self.root: Path | str = str(root).rstrip("/") if _is_uri(root) else Path(root).resolve()
         if threads and master == DEFAULT_MASTER:
             master = f"local[{int(threads)}]"
         # a session this engine started is stopped by close(); a running one (passed, or found
@@ -133,8 +160,14 @@ class SparkEngine:
     def _manifest(self) -> Manifest | None:
         if isinstance(self.root, Path):
             return Manifest.read(self.root) if (self.root / MANIFEST).exists() else None
-        try:
-            text = self._base.read.text(self._path(MANIFEST), wholetext=True).first()[0]
+        try:  # through Hadoop's FileSystem: Spark's readers skip files named _* as hidden
+            context = self._base.sparkContext
+            path = context._jvm.org.apache.hadoop.fs.Path(self._path(MANIFEST))
+            stream = path.getFileSystem(context._jsc.hadoopConfiguration()).open(path)
+            try:
+                text = context._jvm.org.apache.commons.io.IOUtils.toString(stream, "UTF-8")
+            finally:
+                stream.close()
         except Exception as exc:
             raise VprError(f"cannot read the lake's manifest {self._path(MANIFEST)}: {str(exc).splitlines()[0]}") from None
         raw = json.loads(text)
@@ -158,11 +191,11 @@ class SparkEngine:
 
         if not files:
             return self.spark.createDataFrame([], schema=_ddl(table))
-        frame = (self.spark.read.option("basePath", self._path(table.name))
+        # the schema is given, so no footer is read to infer it; partition folders are strings
+        stored = ", ".join(f"`{c.name}` {'string' if c.name in table.partition_by else _SPARK_TYPES[c.type]}"
+                           for c in table.columns)
+        frame = (self.spark.read.schema(stored).option("basePath", self._path(table.name))
                  .parquet(*[self._path(f) for f in files]))
-        missing = [c.name for c in table.columns if c.name not in frame.columns]
-        if missing:
-            raise VprError(f"table {table.name}: the lake's files lack columns {missing}")
         return frame.select([F.col(f"`{c.name}`").cast(_SPARK_TYPES[c.type]).alias(c.name) for c in table.columns])
 
     # -- in-memory tables -----------------------------------------------------------------
@@ -174,7 +207,7 @@ class SparkEngine:
         self._oracle.register(name, arrow.schema)
         if arrow.num_rows == 0:
             frame = self.spark.createDataFrame([], schema=_arrow_ddl(arrow.schema))
-        elif hasattr(self.spark, "createDataFrame") and _accepts_arrow():
+        elif _accepts_arrow():
             frame = self.spark.createDataFrame(arrow)
         else:  # PySpark 3.5: through pandas, with the schema stated
             frame = self.spark.createDataFrame(arrow.to_pandas(), schema=_arrow_ddl(arrow.schema))
@@ -187,6 +220,8 @@ class SparkEngine:
              transpile: bool = True) -> pa.Table:
         params = params or {}
         spark_text = to_spark(text) if transpile else text
+        if not spark_text.strip():  # as Engine: an empty statement gives an empty table
+            return pa.table({})
         missing = [k for k in params if f":{k}" not in spark_text]
         if missing:
             raise SqlError(what, f"parameters {missing} are not bound in the Spark SQL (sqlglot output)", spark_text)
@@ -249,9 +284,9 @@ def to_spark(text: str) -> str:
     except SqlglotError as exc:
         raise VprError(f"cannot transpile to Spark SQL ({str(exc).splitlines()[0]}); a statistic "
                        "needs a sql/<family>/<stat>.spark.sql override") from None
-    if len(out) != 1:
+    if len(out) > 1:
         raise VprError(f"expected one SQL statement, sqlglot read {len(out)}")
-    return out[0]
+    return out[0] if out else ""
 
 
 def named_markers(text: str) -> str:

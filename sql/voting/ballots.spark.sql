@@ -5,7 +5,10 @@
 -- description: null when the candidate is not on that ballot (it then ranks below every candidate
 -- description: on it), and confidence = the voter's SPEC 5 normalised similarity
 -- description: max((S - min S) / (max S - min S) - 0.001, 0.001) with min/max over the query's full
--- description: similarity vector (a constant vector gives 0.001). Confidence is computed in double and
+-- description: similarity vector, from score_stats (exact under top-K storage too; a constant vector
+-- description: gives 0.001). Top-K storage (ingest --top-k, at least the ballot depth): ballots are
+-- description: exact; a candidate outside a voter's stored refs has no row here (voting/candidates
+-- description: counts it with the lower bound 0.001). Confidence is computed in double and
 -- description: stored as float32: every float32 in [2^-10, 1] is a multiple of 2^-33, so sums of
 -- description: confidences in double are exact in any order and equal sums tie exactly.
 -- description: voter = 1-based position of the technique in $techniques.
@@ -26,9 +29,10 @@ WITH s AS (
     WHERE dataset = $dataset AND array_contains($techniques, technique)
 ),
 per_list AS (
-    SELECT voter, query_id, min(similarity) AS sim_min, max(similarity) AS sim_max
-    FROM s
-    GROUP BY voter, query_id
+    SELECT CAST(array_position($techniques, technique) AS INT) AS voter, query_id,
+           CAST(min_similarity AS DOUBLE) AS sim_min, CAST(max_similarity AS DOUBLE) AS sim_max
+    FROM score_stats
+    WHERE dataset = $dataset AND array_contains($techniques, technique)
 ),
 ranked AS (
     SELECT voter, query_id, ref_id,
