@@ -9,7 +9,7 @@ DATASET ?=
 TECHNIQUES ?=
 export VPR_LAKE := $(LAKE)
 
-.PHONY: install test test-spark test-parity browser lint ingest report bench contract clean
+.PHONY: install install-torch test test-spark test-parity browser lint ingest report bench contract clean
 
 SPARK_STAMP := $(VENV)/.installed-spark
 
@@ -20,6 +20,10 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# PyTorch for the alexnet_conv3 extractor (the `torch` extra): the CPU build pinned in pyproject
+install-torch: $(STAMP)
+	$(BIN)/python -m pip install --quiet 'torch==2.13.0'
 
 $(SPARK_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,spark]'
