@@ -122,7 +122,8 @@ def irv_winners(engine: Engine, ballots: pl.DataFrame) -> pl.DataFrame:
     standing = ballots.filter(pl.col("rank").is_not_null()).select("voter", "query_id", "ref_id", "rank")
     won = []
     # every round decides a query or eliminates one of its candidates: rounds <= candidates per query
-    max_rounds = int(standing.group_by("query_id").agg(pl.col("ref_id").n_unique())["ref_id"].max() or 0) + 1
+    most = standing.group_by("query_id").agg(pl.col("ref_id").n_unique())["ref_id"].max()
+    max_rounds = (most if isinstance(most, int) else 0) + 1
     for _ in range(max_rounds):
         if not standing.height:
             break
