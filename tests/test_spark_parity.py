@@ -19,7 +19,16 @@ from click.testing import CliRunner
 from conftest import build_lake
 
 from vpr_analytics import sqlfiles
-from vpr_analytics.analytics import complementarity, fusion, metrics, oracle, significance, switchhit, voting
+from vpr_analytics.analytics import (
+    catalog,
+    complementarity,
+    fusion,
+    metrics,
+    oracle,
+    significance,
+    switchhit,
+    voting,
+)
 from vpr_analytics.analytics.evidence import EvidenceConfig, evidence_table
 from vpr_analytics.analytics.folds import fold_frame
 from vpr_analytics.cli.main import cli
@@ -125,11 +134,11 @@ def analytics(engine, dataset: str, techniques: list[str], datasets: list[str]) 
         engine, dataset, three, switchhit.SwitchHitConfig(ranking="dataset", reference="current", folds=2))
     out["oracle_subsets"] = oracle.oracle_subsets(engine, dataset, 2, top=3)
     out["oracle_accuracy"] = pl.DataFrame([oracle.oracle_accuracy(engine, dataset, techniques[:3])])
-    selection = fusion.fixed_selection(fusion.dataset_query_ids(engine, dataset), techniques[:2])
+    selection = fusion.fixed_selection(catalog.dataset_query_ids(engine, dataset), techniques[:2])
     fused_fixed = fusion.fuse_selection(engine, dataset, selection)
     out["fusion"] = fused_fixed
     out["rescue"] = fusion.rescue(engine, dataset, selection, fused_fixed)
-    ids = fusion.dataset_query_ids(engine, dataset)
+    ids = catalog.dataset_query_ids(engine, dataset)
     choice, fused = fusion.mpf(engine, dataset, techniques, fold_frame(ids, 2), size=2)
     out["mpf_choice"], out["mpf"] = choice, fused
     config = voting.VoteConfig(top_k=3, folds=2)

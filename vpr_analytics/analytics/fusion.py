@@ -25,6 +25,7 @@ import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
+from .catalog import dataset_query_ids, dataset_techniques
 
 EPS = 0.001
 """Floor of a normalised similarity, D^ = max((D - min D) / (max D - min D) - eps, eps) (SPEC 5)."""
@@ -34,20 +35,6 @@ FOLDS_VIEW = "fusion_folds"
 CANDIDATES_VIEW = "fusion_candidates"
 RESULT_VIEW = "fusion_result"
 RESCUE_STATUSES = ("rescued", "lost", "kept", "missed")
-
-
-def dataset_techniques(engine: Engine, dataset: str) -> list[str]:
-    """The technique ids of `dataset`, ascending."""
-    frame = engine.query("SELECT DISTINCT technique FROM techniques WHERE dataset = $d ORDER BY technique",
-                         {"d": dataset})
-    return frame["technique"].to_list()
-
-
-def dataset_query_ids(engine: Engine, dataset: str) -> np.ndarray:
-    """The query ids of `dataset` (those with outcomes), ascending."""
-    frame = engine.query("SELECT DISTINCT query_id FROM outcomes WHERE dataset = $d ORDER BY query_id",
-                         {"d": dataset})
-    return frame["query_id"].to_numpy()
 
 
 def fixed_selection(query_ids: np.ndarray, techniques: list[str]) -> pl.DataFrame:

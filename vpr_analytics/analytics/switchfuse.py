@@ -17,7 +17,7 @@ from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from ..schema import schema
-from . import fusion
+from . import catalog, fusion
 from .folds import fold_frame
 from .metrics import system_metrics, technique_outcomes
 from .switchhit import SwitchHitConfig, switchhit_decisions
@@ -60,8 +60,8 @@ def _outcomes(frame: pl.DataFrame, system: str) -> pl.DataFrame:
 def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHitConfig, *,
                mpf_size: int = 3, eps: float = fusion.EPS, source: str = "units file") -> SwitchFuseResult:
     """Run SwitchFuse and its comparisons on `dataset` (see the module docstring)."""
-    units, notes = resolve_units(units, fusion.dataset_techniques(engine, dataset), source)
-    query_ids = fusion.dataset_query_ids(engine, dataset)
+    units, notes = resolve_units(units, catalog.dataset_techniques(engine, dataset), source)
+    query_ids = catalog.dataset_query_ids(engine, dataset)
     if query_ids.size == 0:
         raise VprError(f"no outcomes for dataset {dataset!r} in the lake (ingest it first)")
     folds = fold_frame(query_ids, config.folds, config.fold_order, config.seed)

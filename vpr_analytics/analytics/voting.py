@@ -21,6 +21,7 @@ from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from ..schema import schema
+from .catalog import dataset_techniques
 
 THESIS_SCHEMES = ("plurality", "borda", "condorcet", "contingent", "irv")
 EXTRA_SCHEMES = ("weighted_plurality", "weighted_borda", "adaptive")
@@ -62,8 +63,7 @@ def check_vote_input(engine: Engine, dataset: str, techniques: Sequence[str], to
     if top_k < 1:
         raise VprError(f"--top-k must be at least 1, got {top_k}")
     voters = list(dict.fromkeys(techniques))
-    known = engine.query("SELECT technique FROM techniques WHERE dataset = $dataset ORDER BY technique",
-                         {"dataset": dataset})["technique"].to_list()
+    known = dataset_techniques(engine, dataset)
     if not known:
         raise VprError(f"dataset {dataset!r} has no techniques in the lake (ingest it first)")
     unknown = [t for t in voters if t not in known]
