@@ -265,11 +265,7 @@ class Transaction:
         spec = schema(table)
         arrow = data.to_arrow() if isinstance(data, pl.DataFrame) else data
         if partition is not None:
-            if set(partition) != set(spec.partition_by):
-                raise VprError(f"table {spec.name}: partition must give {list(spec.partition_by)}")
-            rel = partition_path(spec, partition)
-            arrow = spec.conform(arrow, origin=origin, constants=partition)
-            self._write_file(spec, rel, arrow)
+            self.write_batches(table, [arrow], partition=partition, origin=origin)
             return
         arrow = spec.conform(arrow, origin=origin)
         if not spec.partition_by:
@@ -297,37 +293,29 @@ class Transaction:
         spec = schema(table)
         if set(partition) != set(spec.partition_by):
             raise VprError(f"table {spec.name}: partition must give {list(spec.partition_by)}")
-        rel = partition_path(spec, partition)
+        self._stage(spec, partition_path(spec, partition),
+                    (spec.conform(batch, origin=origin, constants=partition) for batch in batches))
+
+    def _write_file(self, spec: TableSchema, rel: Path, arrow: pa.Table) -> None:
+        file_cols = [c.name for c in spec.file_columns]
+        self._stage(spec, rel, [arrow.select(file_cols).cast(spec.arrow_schema(with_partitions=False))])
+
+    def _stage(self, spec: TableSchema, rel: Path, file_tables: Iterable[pa.Table]) -> None:
+        """Write `file_tables` (checked, file columns only) as one staged Parquet file of partition `rel`."""
         folder = self.staging / rel
         folder.mkdir(parents=True, exist_ok=True)
         name = f"part-{self.id}-{len(self._staged)}.parquet"
         checkpoint("lake.write")
-        file_schema = spec.arrow_schema(with_partitions=False)
         rows = 0
         try:
-            with pq.ParquetWriter(folder / name, file_schema) as writer:
-                for batch in batches:
-                    batch = spec.conform(batch, origin=origin, constants=partition)
-                    writer.write_table(batch, row_group_size=1 << 20)
-                    rows += batch.num_rows
-        except OSError as exc:
+            with pq.ParquetWriter(folder / name, spec.arrow_schema(with_partitions=False)) as writer:
+                for part in file_tables:
+                    writer.write_table(part, row_group_size=1 << 20)
+                    rows += part.num_rows
+        except OSError as exc:  # ENOSPC, EIO, quota: the transaction aborts, the lake stays as it was
             raise VprError(f"cannot write {folder / name}: {exc.strerror or exc}") from None
         self._staged[str(rel / name)] = {"rows": rows, "sha256": file_sha256(folder / name)}
         self.rows[spec.name] = self.rows.get(spec.name, 0) + rows
-
-    def _write_file(self, spec: TableSchema, rel: Path, arrow: pa.Table) -> None:
-        folder = self.staging / rel
-        folder.mkdir(parents=True, exist_ok=True)
-        name = f"part-{self.id}-{len(self._staged)}.parquet"
-        checkpoint("lake.write")
-        file_cols = [c.name for c in spec.file_columns]
-        try:
-            pq.write_table(arrow.select(file_cols).cast(spec.arrow_schema(with_partitions=False)),
-                           folder / name, row_group_size=1 << 20)
-        except OSError as exc:  # ENOSPC, EIO, quota: the transaction aborts, the lake stays as it was
-            raise VprError(f"cannot write {folder / name}: {exc.strerror or exc}") from None
-        self._staged[str(rel / name)] = {"rows": arrow.num_rows, "sha256": file_sha256(folder / name)}
-        self.rows[spec.name] = self.rows.get(spec.name, 0) + arrow.num_rows
 
     def commit(self) -> None:
         """Move the staged files into place, then switch the manifest (the commit point)."""
