@@ -64,14 +64,18 @@ def correct_radar(data: ReportData, datasets: list[str]):  # noqa: ANN201
                        note="outer ring = all queries of the dataset; rings at 25 % steps")
 
 
-def mcnemar_heatmap(data: ReportData, datasets: list[str]) -> list | None:
-    (ds,) = datasets
+def _runs_with_decisions(data: ReportData, ds: str) -> list[tuple[dict, pl.DataFrame]]:
+    """Each stored vote run of `ds` with its per-query decisions (none when either table is absent)."""
     summary = _summary(data, ds)
     if summary is None or data.rows("vote_decisions", ds) is None:
-        return None
+        return []
+    return [(row, _decisions(data, ds, row["run"])) for row in _runs(summary)]
+
+
+def mcnemar_heatmap(data: ReportData, datasets: list[str]) -> list | None:
+    (ds,) = datasets
     out = []
-    for row in _runs(summary):
-        decisions = _decisions(data, ds, row["run"])
+    for row, decisions in _runs_with_decisions(data, ds):
         if decisions["scheme"].n_unique() < 2:
             continue
         pairs = voting.vote_significance(data.engine, decisions)
@@ -88,12 +92,8 @@ def mcnemar_heatmap(data: ReportData, datasets: list[str]) -> list | None:
 
 def pr(data: ReportData, datasets: list[str]) -> list | None:
     (ds,) = datasets
-    summary = _summary(data, ds)
-    if summary is None or data.rows("vote_decisions", ds) is None:
-        return None
     out = []
-    for row in _runs(summary):
-        decisions = _decisions(data, ds, row["run"])
+    for row, decisions in _runs_with_decisions(data, ds):
         outcomes = decisions.select(pl.col("scheme").alias("system"), "query_id", "correct", "score")
         out.append(charts.pr_curves(metrics.pr_curve_points(data.engine, outcomes),
                                     f"Voting on {ds}, {_label(row)}: PR curves",
