@@ -168,7 +168,7 @@ def error_cases(tmp: Path) -> dict[str, tuple[list, str]]:
     matrix("gt shape", np.ones((3, 4)), r"gtbool\.npy: GT matrix is 3 x 5 \(as auto\) but the scores are 3 queries x 4",
            gt=("--gt", tmp / "gtbool.npy"))
     (tmp / "gt.csv").write_text("0,0\n1,7\n")
-    matrix("gt out of range", np.ones((3, 4)), r"gt\.csv: ref id 7 is out of range 0\.\.3", gt=("--gt", tmp / "gt.csv"))
+    matrix("gt out of range", np.ones((3, 4)), r"gt\.csv: line 2: ref id 7 is out of range 0\.\.3", gt=("--gt", tmp / "gt.csv"))
     matrix("gt missing", np.ones((3, 4)), r"nogt\.npy: no such file", gt=("--gt", tmp / "nogt.npy"))
     matrix("no gt", np.ones((3, 4)), "give exactly one of --gt FILE and --gt-tolerance N", gt=())
     matrix("other gt", np.ones((3, 4)), "dataset toy is already in the lake with a different ground truth",

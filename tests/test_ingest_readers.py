@@ -138,7 +138,7 @@ def test_pairs_csv(tmp_path, text):
 
 def test_pairs_csv_out_of_range(tmp_path):
     (tmp_path / "gt.csv").write_text("0,0\n5,1\n")
-    with pytest.raises(VprError, match=r"gt\.csv: query id 5 is out of range 0..1"):
+    with pytest.raises(VprError, match=r"gt\.csv: line 2: query id 5 is out of range 0..1"):
         read_ground_truth(tmp_path / "gt.csv", 2, 3)
 
 

@@ -90,8 +90,10 @@ def test_refused_inside_npz_member(tmp_path):
     with zipfile.ZipFile(tmp_path / "evil.npz", "w") as zf:
         zf.writestr("ok.npy", _npy_bytes(np.arange(3)))
         zf.writestr("bad.npy", buf.getvalue())
+    archive = load_npz(tmp_path / "evil.npz")  # members are read when looked up, one at a time
+    np.testing.assert_array_equal(archive["ok"], np.arange(3))
     with pytest.raises(VprError, match=r"evil\.npz\[bad\]: refuses to load os\.system: pickles can run code"):
-        load_npz(tmp_path / "evil.npz")
+        archive["bad"]
     assert not marker.exists()
 
 

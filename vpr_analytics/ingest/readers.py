@@ -6,14 +6,15 @@ the file's path and the problem; none touches the lake.
 
 from __future__ import annotations
 
-import csv
-import warnings
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 
 from ..errors import VprError
+from .csv_tables import check_ids, first_duplicate, gt_pairs_csv, pivot_long, score_matrix_csv
 from .ground_truth import GroundTruth
 from .safe_pickle import load_npy, load_npz
 
@@ -34,8 +35,11 @@ def _existing(path: Path | str, kinds: tuple[str, ...], what: str) -> tuple[Path
     return path, suffix
 
 
-def pick_key(arrays: dict[str, np.ndarray], key: str | None, source: Path | str, *, prefer: tuple[str, ...] = ()) -> np.ndarray:
-    """The array named `key`, else the only array, else the first of `prefer` present."""
+def pick_key(arrays: Mapping[str, Any], key: str | None, source: Path | str, *, prefer: tuple[str, ...] = ()) -> np.ndarray:
+    """The array named `key`, else the only array, else the first of `prefer` present.
+
+    Only the chosen array is read when `arrays` reads lazily (a .npz archive).
+    """
     names = sorted(arrays)
     shown = [n if n.isprintable() else repr(n) for n in names]  # member names are file content: one line
     if key is not None:
@@ -70,15 +74,18 @@ def _numeric_2d(a: np.ndarray, source: Path | str, what: str) -> np.ndarray:
 
 # --- similarity matrices ------------------------------------------------------------------
 
-def read_matrix(path: Path | str, key: str | None = None) -> np.ndarray:
-    """A Q x R score matrix from .npy, .npz (`key` or the single array), .csv or .parquet."""
+def read_matrix(path: Path | str, key: str | None = None, *, max_ratio: float | None = None) -> np.ndarray:
+    """A Q x R score matrix from .npy, .npz (`key` or the single array), .csv or .parquet.
+
+    `max_ratio`: a compressed .npz member may inflate to at most this many times its size.
+    """
     path, suffix = _existing(path, MATRIX_SUFFIXES, "score matrix")
     if suffix == ".npy":
         a = load_npy(path)
     elif suffix == ".npz":
-        a = pick_key(load_npz(path), key, path)
+        a = pick_key(load_npz(path, max_ratio=max_ratio), key, path)
     elif suffix == ".csv":
-        a = _csv_matrix(path)
+        a = score_matrix_csv(path)
     else:
         a = _parquet_matrix(path)
     return _numeric_2d(a, path, "score matrix")
@@ -96,57 +103,6 @@ def to_similarity(matrix: np.ndarray, *, distance: bool) -> tuple[np.ndarray, st
     if distance:
         return -np.asarray(matrix, dtype=np.float64), "distance negated"
     return matrix, ""
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _csv_layout(path: Path) -> tuple[str, bool, list[str]]:
-    """Separator, whether the first line is a header, and that first line's fields."""
-    try:
-        with open(path, newline="") as fh:
-            first = fh.readline()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise VprError(f"{path}: cannot read ({exc})") from None
-    if not first.strip():
-        raise VprError(f"{path}: empty CSV file")
-    sep = next((s for s in (",", "\t", ";") if s in first), " ")
-    try:
-        fields = [f.strip() for f in next(csv.reader([first.strip()], delimiter=sep))]
-    except csv.Error as exc:
-        raise VprError(f"{path}: not a readable CSV table ({exc})") from None
-    if sep == " ":
-        fields = first.split()
-    header = not all(_is_number(f) for f in fields if f)
-    return sep, header, fields
-
-
-def _read_csv_numbers(path: Path) -> tuple[np.ndarray, list[str] | None]:
-    import polars as pl
-
-    sep, header, fields = _csv_layout(path)
-    try:
-        if sep == " ":
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # "input contained no data": reported as an empty matrix
-                data = np.loadtxt(path, ndmin=2, skiprows=int(header), dtype=np.float64)
-            return data, (fields if header else None)
-        frame = pl.read_csv(path, has_header=header, separator=sep, infer_schema_length=0)
-        data = frame.select(pl.all().str.strip_chars().cast(pl.Float64, strict=True)).to_numpy()
-    except (pl.exceptions.PolarsError, ValueError, OSError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise VprError(f"{path}: not a numeric CSV table ({first})") from None
-    return data, (frame.columns if header else None)
-
-
-def _csv_matrix(path: Path) -> np.ndarray:
-    data, _ = _read_csv_numbers(path)
-    return data
 
 
 def _parquet_matrix(path: Path) -> np.ndarray:
@@ -184,25 +140,8 @@ def _long_to_matrix(table: pa.Table, path: Path) -> np.ndarray:
         if not ok(typ) or table.column(name).null_count:
             raise VprError(f"{path}: column {name} is {typ}" + (" with nulls" if ok(typ) else "")
                            + ", expected integer ids and numeric similarities")
-    q = np.asarray(table.column("query_id").to_numpy())
-    r = np.asarray(table.column("ref_id").to_numpy())
-    s = np.asarray(table.column("similarity").to_numpy(), dtype=np.float64)
-    if q.size == 0:
-        raise VprError(f"{path}: the score table is empty")
-    for name, ids in (("query_id", q), ("ref_id", r)):
-        if not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0:
-            raise VprError(f"{path}: column {name} must hold integers >= 0")
-    n_q, n_r = int(q.max()) + 1, int(r.max()) + 1
-    message = (f"{path}: long-format scores must hold every (query_id, ref_id) pair of "
-               f"{n_q} x {n_r} exactly once, got {q.size} rows")
-    if q.size != n_q * n_r:  # checked first: then n_q * n_r is small and cannot overflow below
-        raise VprError(message)
-    flat = q.astype(np.int64) * n_r + r.astype(np.int64)
-    if np.unique(flat).size != flat.size:
-        raise VprError(message)
-    out = np.empty(n_q * n_r, dtype=np.float64)
-    out[flat] = s
-    return out.reshape(n_q, n_r)
+    return pivot_long(table.column("query_id").to_numpy(), table.column("ref_id").to_numpy(),
+                      table.column("similarity").to_numpy(), str(path), lambda i: f"row {i + 1}")
 
 
 # --- ground truth -------------------------------------------------------------------------
@@ -231,7 +170,8 @@ def _integer(x: object) -> int:
 
 
 def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: str = "auto",
-                      key: str | None = None, notes: list[str] | None = None) -> GroundTruth:
+                      key: str | None = None, notes: list[str] | None = None,
+                      max_ratio: float | None = None) -> GroundTruth:
     """GT for a Q x R matrix from a VPR-Bench .npy, a boolean matrix (.npy/.npz) or a pairs CSV.
 
     `layout` says how a boolean matrix is laid out: `qr` (queries x refs), `rq` (refs x
@@ -243,7 +183,8 @@ def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: 
     path, suffix = _existing(path, (".npy", ".npz", ".csv"), "ground truth")
     if suffix == ".csv":
         return _pairs_csv(path, n_queries, n_refs)
-    a = load_npy(path) if suffix == ".npy" else pick_key(load_npz(path), key, path, prefer=("GThard", "gt"))
+    a = load_npy(path) if suffix == ".npy" else pick_key(load_npz(path, max_ratio=max_ratio), key, path,
+                                                         prefer=("GThard", "gt"))
     if a.dtype.hasobject:
         return vprbench_ground_truth(a, n_refs, str(path))
     return _boolean_gt(a, path, n_queries, n_refs, layout, notes if notes is not None else [])
@@ -276,39 +217,38 @@ def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: 
 
 
 def _pairs_csv(path: Path, n_queries: int, n_refs: int) -> GroundTruth:
-    data, header = _read_csv_numbers(path)
-    if data.ndim != 2 or data.shape[1] < 2:
-        raise VprError(f"{path}: a GT CSV needs two columns query_id, ref_id")
-    cols = (0, 1)
-    if header is not None and {"query_id", "ref_id"} <= set(header):
-        cols = (header.index("query_id"), header.index("ref_id"))
-    pairs = data[:, cols]
-    if not np.isfinite(pairs).all() or (pairs != np.round(pairs)).any():
-        raise VprError(f"{path}: query_id and ref_id must be integers")
-    if (np.abs(pairs) >= 2**31).any():
-        bad = pairs[np.abs(pairs) >= 2**31][0]
-        raise VprError(f"{path}: id {bad:g} is out of range (the scores are {n_queries} x {n_refs})")
-    return GroundTruth.from_pairs(pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64), n_queries, n_refs,
-                                  kind="pairs_csv", source=str(path))
+    q_raw, r_raw, where = gt_pairs_csv(path)
+    q = check_ids(q_raw, "query_id", str(path), where)
+    r = check_ids(r_raw, "ref_id", str(path), where)
+    for name, ids, n in (("query", q, n_queries), ("ref", r, n_refs)):
+        if ids.size and ids.max() >= n:
+            i = int(np.argmax(ids >= n))
+            raise VprError(f"{path}: {where(i)}: {name} id {ids[i]} is out of range 0..{n - 1} (the scores are "
+                           f"{n_queries} x {n_refs})")
+    dup = first_duplicate(q, r, n_refs)
+    if dup is not None:
+        raise VprError(f"{path}: {where(dup[0])}: duplicate pair (query_id {q[dup[0]]}, ref_id {r[dup[0]]}), "
+                       f"first given on {where(dup[1])}")
+    return GroundTruth.from_pairs(q, r, n_queries, n_refs, kind="pairs_csv", source=str(path))
 
 
 # --- descriptors --------------------------------------------------------------------------
 
-def read_descriptors(path: Path | str, key: str | None = None) -> np.ndarray:
+def read_descriptors(path: Path | str, key: str | None = None, *, max_ratio: float | None = None) -> np.ndarray:
     """An N x D descriptor matrix (one row per image) from .npy, .npz or MATLAB .mat."""
     path, suffix = _existing(path, DESCRIPTOR_SUFFIXES, "descriptor")
     if suffix == ".npy":
         a = load_npy(path)
     elif suffix == ".npz":
-        a = pick_key(load_npz(path), key, path)
+        a = pick_key(load_npz(path, max_ratio=max_ratio), key, path)
     else:
-        a = _read_mat(path, key)
+        a = _read_mat(path, key, max_ratio)
     a = _numeric_2d(a, path, "descriptor matrix")
     finite_or_error(a, path, "descriptors")
     return a
 
 
-def _read_mat(path: Path, key: str | None) -> np.ndarray:
+def _read_mat(path: Path, key: str | None, max_ratio: float | None = None) -> np.ndarray:
     import scipy.io
 
     try:
