@@ -48,22 +48,18 @@ def check_ratio(source: str, declared: int, compressed: int, max_ratio: float) -
 class CountingReader:
     """A binary stream that hands out at most `limit` bytes and counts what it handed out.
 
-    Reads past the limit raise VprError (`what` names the stream); a read never asks the
-    underlying stream for more than is left, so a decompressor behind it never produces
-    more than `limit` bytes, whatever its headers declared.
+    A read never asks the underlying stream for more than is left (past the limit it
+    reads as the end of the stream), so a decompressor behind it never produces more than
+    `limit` bytes, whatever its headers declared.
     """
 
-    def __init__(self, raw: IO[bytes], limit: int, what: str, *, strict: bool = False):
-        self.raw, self.limit, self.what, self.strict = raw, limit, what, strict
+    def __init__(self, raw: IO[bytes], limit: int, what: str):
+        self.raw, self.limit, self.what = raw, limit, what
         self.count = 0
 
     def _allowed(self, n: int | None) -> int:
         left = self.limit - self.count
-        if n is None or n < 0 or n > left:
-            if self.strict and left <= 0:
-                raise VprError(f"{self.what}: produces more than {shown_bytes(self.limit)}")
-            return left
-        return n
+        return left if n is None or n < 0 or n > left else n
 
     def read(self, n: int | None = -1) -> bytes:
         want = self._allowed(n)

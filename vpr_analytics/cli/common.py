@@ -15,6 +15,7 @@ import polars as pl
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
+from ..limits import MAX_RATIO
 from ..slug import slugify
 
 
@@ -52,6 +53,10 @@ class Context:
 
 
 pass_ctx = click.make_pass_decorator(Context)
+
+max_ratio_option = click.option(
+    "--max-ratio", "max_ratio", type=click.FloatRange(min=1), default=MAX_RATIO, show_default=True,
+    help="Refuse a compressed member (.npz, .mat, zip, tar.gz) that inflates to more than this many times its size.")
 
 format_option = click.option(
     "--format", "fmt", type=click.Choice(["table", "csv", "json"]), default="table", show_default=True,

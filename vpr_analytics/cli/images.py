@@ -13,7 +13,8 @@ from ..datasets.registry import get_entry, load_registry
 from ..errors import VprError
 from ..extractors import DEFAULT_TECHNIQUES
 from ..ingest.top_k import check_top_k
-from .common import Context, emit, format_option, note, pass_ctx
+from ..limits import DEFAULT_MAX_BYTES, parse_bytes
+from .common import Context, emit, format_option, max_ratio_option, note, pass_ctx
 from .ingest import top_k_option
 
 DEFAULT_DATA_DIR = "data/raw"
@@ -111,14 +112,21 @@ def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tu
 @click.option("--dest", type=click.Path(path_type=Path), default=None,
               help=f"Where to unpack (default: $VPR_DATA_DIR or {DEFAULT_DATA_DIR}).")
 @click.option("--source", "source", type=int, default=None, help="Use only the N-th downloadable source (0-based).")
+@click.option("--max-bytes", "max_bytes", default=None, metavar="SIZE",
+              help="Most the download and the unpacked files may take, e.g. 20G (default: the size the registry "
+                   f"declares for the source, else {DEFAULT_MAX_BYTES >> 30}G).")
+@max_ratio_option
 @registry_option
 @quiet_option
-def fetch_command(name: str, dest: Path | None, source: int | None, registry_files: tuple[Path, ...], quiet: bool) -> None:
+def fetch_command(name: str, dest: Path | None, source: int | None, max_bytes: str | None, max_ratio: float,
+                  registry_files: tuple[Path, ...], quiet: bool) -> None:
     """Download a registered dataset (resumable, checksum-verified) and unpack it safely."""
     from ..datasets.fetch import fetch
 
+    limit = parse_bytes(max_bytes) if max_bytes is not None else None
     entry = get_entry(name, registry_files)
-    folder = fetch(entry, dest or default_data_dir(), source=source, progress=not quiet)
+    folder = fetch(entry, dest or default_data_dir(), source=source, progress=not quiet, max_bytes=limit,
+                   max_ratio=max_ratio)
     click.echo(f"{entry.name}: {folder}")
     if entry.citation:
         note(f"please cite: {entry.citation}")

@@ -12,7 +12,7 @@ import os
 import re
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from ..errors import VprError
@@ -34,6 +34,7 @@ class Source:
     kind: str = "archive"
     sha256: str | None = None
     note: str = ""
+    unpacked_bytes: int | None = None  # what the archive unpacks to: `vpr fetch` writes no more
 
 
 @dataclass(frozen=True)
@@ -126,10 +127,26 @@ def _list(origin: str, key: str, value: Any) -> list[Any]:
     return value
 
 
+def _escapes(value: str) -> bool:
+    """True when `value` could name a path outside the folder it is joined to."""
+    p = PurePosixPath(value.replace("\\", "/"))
+    return p.is_absolute() or ".." in p.parts or (bool(p.parts) and ":" in p.parts[0]) or "\0" in value
+
+
 def _relative(origin: str, key: str, value: Any) -> str:
-    if not isinstance(value, str) or not value or Path(value).is_absolute() or ".." in Path(value).parts:
+    if not isinstance(value, str) or not value or _escapes(value):
         raise _fail(origin, key, f"must be a folder name inside the dataset folder, got {value!r}")
     return value
+
+
+def _confined(origin: str, key: str, value: Any, inside: str) -> tuple[str, ...]:
+    """Non-empty paths relative to `inside`: absolute paths and `..` are refused."""
+    items = _strings(origin, key, value)
+    for item in items:
+        if _escapes(item) or not PurePosixPath(item.replace("\\", "/")).parts:
+            raise _fail(origin, key, f"{item!r} is not a relative path inside {inside} "
+                                     "(absolute paths and .. are refused)")
+    return items
 
 
 def parse_entry(name: str, raw: dict[str, Any], origin: str) -> DatasetEntry:
@@ -165,10 +182,10 @@ def parse_entry(name: str, raw: dict[str, Any], origin: str) -> DatasetEntry:
         raise _fail(origin, f"{where}.params", "must be tables of parameters per technique, e.g. [datasets.X.params.sad]")
     return DatasetEntry(
         name=name, title=raw["title"],
-        folders=_strings(origin, f"{where}.folders", raw.get("folders", name)),
+        folders=_confined(origin, f"{where}.folders", raw.get("folders", name), "--dest / --data-dir"),
         queries=_relative(origin, f"{where}.queries", raw["queries"]),
         refs=_relative(origin, f"{where}.refs", raw["refs"]),
-        globs=_strings(origin, f"{where}.glob", raw.get("glob", ["*.jpg", "*.jpeg", "*.png"])),
+        globs=_confined(origin, f"{where}.glob", raw.get("glob", ["*.jpg", "*.jpeg", "*.png"]), "the image folder"),
         sort=sort, gt_rule=gt["rule"], gt_file=gt_file, gt_n=gt_n if gt["rule"] == "tolerance" else None,
         params={k: dict(v) for k, v in params.items()},
         sources=tuple(_source(origin, f"{where}.sources[{i}]", s) for i, s in enumerate(_list(origin, f"{where}.sources", raw.get("sources", [])))),
@@ -179,16 +196,20 @@ def parse_entry(name: str, raw: dict[str, Any], origin: str) -> DatasetEntry:
 def _source(origin: str, key: str, raw: Any) -> Source:
     if not isinstance(raw, dict) or not isinstance(raw.get("url"), str) or not raw["url"]:
         raise _fail(origin, key, "must be a table with a url")
-    extra = set(raw) - {"url", "kind", "sha256", "note"}
+    extra = set(raw) - {"url", "kind", "sha256", "note", "unpacked_bytes"}
     if extra:
         raise _fail(origin, key, f"unknown key(s) {sorted(extra)}")
+    size = raw.get("unpacked_bytes")
+    if size is not None and (not isinstance(size, int) or isinstance(size, bool) or size < 1):
+        raise _fail(origin, f"{key}.unpacked_bytes", f"must be a whole number of bytes >= 1, got {size!r}")
     kind = raw.get("kind", "archive")
     if kind not in SOURCE_KINDS:
         raise _fail(origin, f"{key}.kind", f"must be one of {', '.join(SOURCE_KINDS)}, got {kind!r}")
     sha = raw.get("sha256") or None
     if sha is not None and not re.fullmatch(r"[0-9a-fA-F]{64}", str(sha)):
         raise _fail(origin, f"{key}.sha256", f"must be 64 hex digits, got {sha!r}")
-    return Source(url=raw["url"], kind=kind, sha256=sha.lower() if sha else None, note=str(raw.get("note", "")))
+    return Source(url=raw["url"], kind=kind, sha256=sha.lower() if sha else None, note=str(raw.get("note", "")),
+                  unpacked_bytes=size)
 
 
 def user_files(extra: list[Path] | tuple[Path, ...] = ()) -> list[Path]:
