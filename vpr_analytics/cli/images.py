@@ -13,9 +13,9 @@ from ..datasets.registry import get_entry, load_registry
 from ..errors import VprError
 from ..extractors import DEFAULT_TECHNIQUES
 from ..ingest.top_k import check_top_k
-from ..limits import DEFAULT_MAX_BYTES, parse_bytes
+from ..limits import DEFAULT_MAX_BYTES, MAX_PIXELS, parse_bytes
 from .common import Context, emit, format_option, max_ratio_option, note, pass_ctx
-from .ingest import top_k_option
+from .ingest import replace_option, top_k_option
 
 DEFAULT_DATA_DIR = "data/raw"
 
@@ -23,6 +23,9 @@ registry_option = click.option(
     "--registry", "registry_files", multiple=True, type=click.Path(path_type=Path),
     help="A TOML file of your own dataset entries (repeatable; also $VPR_REGISTRY).")
 quiet_option = click.option("--quiet", "-q", is_flag=True, help="No progress bars.")
+max_pixels_option = click.option(
+    "--max-pixels", "max_pixels", type=click.IntRange(min=1), default=MAX_PIXELS, show_default=True,
+    help="Refuse an image whose header says width x height is more than this (checked before decoding).")
 
 
 def default_data_dir() -> Path:
@@ -67,14 +70,17 @@ def parse_params(items: tuple[str, ...], weights: Path | None) -> dict[str, dict
 @click.option("--no-cache", is_flag=True, help="Describe every image again, ignoring cached descriptors.")
 @click.option("--replace-dataset", is_flag=True, help="Replace everything the lake holds for the dataset.")
 @top_k_option
+@replace_option
+@max_pixels_option
+@max_ratio_option
 @registry_option
 @quiet_option
 @format_option
 @pass_ctx
 def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tuple[str, ...], techniques: str | None,
                    params: tuple[str, ...], weights: Path | None, prefix: str, into: str | None, workers: int | None,
-                   no_cache: bool, replace_dataset: bool, top_k: int | None, registry_files: tuple[Path, ...],
-                   quiet: bool, fmt: str) -> None:
+                   no_cache: bool, replace_dataset: bool, top_k: int | None, replace_names: bool, max_pixels: int,
+                   max_ratio: float, registry_files: tuple[Path, ...], quiet: bool, fmt: str) -> None:
     """Describe a registered dataset's images with each technique and ingest the similarity matrices."""
     from ..ingest.images import ingest_images
 
@@ -85,7 +91,7 @@ def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tu
         ctx.lake, entry, data_dir or default_data_dir(), technique_list(technique, techniques),
         overrides=parse_params(params, weights), prefix=prefix, dataset=into, workers=workers,
         progress=not quiet, use_cache=not no_cache, replace_dataset=replace_dataset, wait=not ctx.no_wait,
-        top_k=top_k,
+        top_k=top_k, replace_names=replace_names, max_pixels=max_pixels, max_ratio=max_ratio,
     )
     for text in report.notes:
         note(text)

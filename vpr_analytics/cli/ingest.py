@@ -18,7 +18,7 @@ from ..ingest.readers import (
     to_similarity,
 )
 from ..ingest.top_k import check_top_k
-from .common import Context, note, pass_ctx
+from .common import Context, max_ratio_option, note, pass_ctx
 
 PathArg = click.Path(path_type=Path)
 
@@ -48,14 +48,20 @@ top_k_option = click.option(
          "min/max/count. Default: the full matrix.")
 
 
+replace_option = click.option(
+    "--replace", "replace_names", is_flag=True,
+    help="Let a name take over an id the lake holds for a different name (e.g. -d caf_ over 'café', "
+         "-t 'Net VLAD' over 'net_vlad'): what is stored under the id is replaced. Without it such a name is refused.")
+
+
 def build_gt(gt_path: Path | None, tolerance: int | None, layout: str, key: str | None,
-             n_queries: int, n_refs: int, notes: list[str]) -> GroundTruth:
+             n_queries: int, n_refs: int, notes: list[str], max_ratio: float | None = None) -> GroundTruth:
     if (gt_path is None) == (tolerance is None):
         raise VprError("give exactly one of --gt FILE and --gt-tolerance N")
     if tolerance is not None:
         return GroundTruth.tolerance(n_queries, n_refs, tolerance)
     assert gt_path is not None
-    return read_ground_truth(gt_path, n_queries, n_refs, layout=layout, key=key, notes=notes)
+    return read_ground_truth(gt_path, n_queries, n_refs, layout=layout, key=key, notes=notes, max_ratio=max_ratio)
 
 
 def report(rep: IngestReport) -> None:
@@ -73,13 +79,16 @@ def report(rep: IngestReport) -> None:
 @click.option("--technique", "-t", "techniques", multiple=True,
               help="Technique folder to load (repeatable; default: every technique found).")
 @top_k_option
+@replace_option
 @pass_ctx
-def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[str, ...], top_k: int | None) -> None:
+def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[str, ...], top_k: int | None,
+                     replace_names: bool) -> None:
     """Ingest a VPR-Bench tree: ROOT/datasets/NAME GT and ROOT/precomputed_matches/NAME/*."""
     from ..ingest.vprbench import ingest_vprbench
 
     check_top_k(top_k)
-    report(ingest_vprbench(ctx.lake, root, dataset, list(techniques) or None, wait=not ctx.no_wait, top_k=top_k))
+    report(ingest_vprbench(ctx.lake, root, dataset, list(techniques) or None, wait=not ctx.no_wait, top_k=top_k,
+                           replace_names=replace_names))
 
 
 @ingest_group.command("matrix")
@@ -90,22 +99,29 @@ def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[s
 @click.option("--key", default=None, help="Array of a .npz SCORES file (default: the single one).")
 @click.option("--distance", is_flag=True, help="SCORES are distances (smaller = more similar): negate them.")
 @top_k_option
+@replace_option
+@max_ratio_option
 @pass_ctx
 def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, gt_path: Path | None,
                    gt_tolerance: int | None, gt_layout: str, gt_key: str | None, key: str | None,
-                   distance: bool, top_k: int | None) -> None:
-    """Ingest one technique's Q x R score matrix (.npy, .npz, .csv, .parquet)."""
+                   distance: bool, top_k: int | None, replace_names: bool, max_ratio: float) -> None:
+    """Ingest one technique's Q x R score matrix (.npy, .npz, .csv, .parquet).
+
+    A CSV is long format when its header is query_id,ref_id,similarity (one row per pair,
+    every pair once), else wide: one row per query, one column per reference, with a
+    header row of names or none.
+    """
     check_top_k(top_k)
-    matrix = read_matrix(scores, key)
+    matrix = read_matrix(scores, key, max_ratio=max_ratio)
     finite_or_error(matrix, scores, "scores")
     sim, conversion = to_similarity(matrix, distance=distance)
     notes: list[str] = []
-    gt = build_gt(gt_path, gt_tolerance, gt_layout, gt_key, sim.shape[0], sim.shape[1], notes)
+    gt = build_gt(gt_path, gt_tolerance, gt_layout, gt_key, sim.shape[0], sim.shape[1], notes, max_ratio)
     descriptor = f"similarity matrix from {scores.name}" + (f" ({conversion})" if conversion else "")
     tm = TechniqueMatrix(technique, sim, source=str(scores), descriptor=descriptor,
                          params={"key": key, "distance": distance})
     report(ingest(ctx.lake, dataset, gt, [tm], source=str(scores), replace_dataset=False,
-                  wait=not ctx.no_wait, notes=notes, top_k=top_k))
+                  wait=not ctx.no_wait, notes=notes, top_k=top_k, replace_names=replace_names))
 
 
 @ingest_group.command("descriptors")
@@ -118,25 +134,27 @@ def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, gt_
               help="cosine similarity, or l2 = minus the Euclidean distance.")
 @click.option("--key", default=None, help="Variable of .npz/.mat descriptor files (default: the single one).")
 @top_k_option
+@replace_option
+@max_ratio_option
 @pass_ctx
 def descriptors_command(ctx: Context, dataset: str, technique: str, queries: Path, refs: Path,
                         gt_path: Path | None, gt_tolerance: int | None, gt_layout: str, gt_key: str | None,
-                        metric: str, key: str | None, top_k: int | None) -> None:
+                        metric: str, key: str | None, top_k: int | None, replace_names: bool, max_ratio: float) -> None:
     """Ingest a technique from query and reference descriptors (similarity computed in blocks)."""
     check_top_k(top_k)
     from ..ingest.descriptors import similarity_matrix
 
-    q = read_descriptors(queries, key)
-    r = read_descriptors(refs, key)
+    q = read_descriptors(queries, key, max_ratio=max_ratio)
+    r = read_descriptors(refs, key, max_ratio=max_ratio)
     sim = similarity_matrix(q, r, metric=metric, query_source=queries, ref_source=refs)
     notes: list[str] = []
-    gt = build_gt(gt_path, gt_tolerance, gt_layout, gt_key, sim.shape[0], sim.shape[1], notes)
+    gt = build_gt(gt_path, gt_tolerance, gt_layout, gt_key, sim.shape[0], sim.shape[1], notes, max_ratio)
     conversion = "cosine similarity" if metric == "cosine" else "l2 distance negated"
     tm = TechniqueMatrix(technique, sim, source=f"{queries} | {refs}",
                          descriptor=f"descriptors {queries.name} x {refs.name}, {conversion}",
                          params={"metric": metric, "key": key, "dim": int(q.shape[1])})
     report(ingest(ctx.lake, dataset, gt, [tm], source=f"{queries} | {refs}", replace_dataset=False,
-                  wait=not ctx.no_wait, notes=notes, top_k=top_k))
+                  wait=not ctx.no_wait, notes=notes, top_k=top_k, replace_names=replace_names))
 
 
 def register(group: click.Group) -> None:

@@ -246,7 +246,7 @@ class _BoundedStream:
         return int(self.raw.tell())  # type: ignore[attr-defined]
 
 
-def _decompressed(raw: IO[bytes]) -> IO[bytes]:
+def _decompressed(raw: IO[bytes]) -> object:
     magic = raw.read(6)
     raw.seek(0)
     if magic.startswith(b"\x1f\x8b"):

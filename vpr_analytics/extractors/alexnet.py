@@ -20,6 +20,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import VprError
+from ..limits import MAX_PIXELS
 from .base import Extractor
 
 IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32)
@@ -79,10 +80,10 @@ class AlexnetConv3Extractor(Extractor):
             act = self.network()(torch.from_numpy(np.stack(batch))).reshape(len(batch), -1).numpy()
         return gaussian_projection(act.astype(np.float32), self.params["dim"], self.params["seed"])
 
-    def describe_file(self, path: Path) -> np.ndarray:
+    def describe_file(self, path: Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
         from .base import read_image
 
-        return self.describe([read_image(path, colour=True)])[0]
+        return self.describe([read_image(path, colour=True, max_pixels=max_pixels)])[0]
 
 
 def build_conv3(weights: str, seed: int) -> Any:

@@ -18,6 +18,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import VprError
+from ..limits import MAX_PIXELS
+from .image_files import read_image
+
+__all__ = ["BLOCK_ELEMENTS", "Extractor", "cosine_similarity", "read_image"]
 
 # elements of the largest temporary a block of a similarity computation may allocate
 BLOCK_ELEMENTS = 1 << 25
@@ -66,8 +70,9 @@ class Extractor(ABC):
             raise VprError(f"technique {self.name}: no images to describe")
         return np.stack(rows)
 
-    def describe_file(self, path: Path) -> np.ndarray:
-        return np.asarray(self.describe_image(read_image(path, colour=self.colour)), dtype=np.float32).reshape(-1)
+    def describe_file(self, path: Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+        image = read_image(path, colour=self.colour, max_pixels=max_pixels)
+        return np.asarray(self.describe_image(image), dtype=np.float32).reshape(-1)
 
     def similarity(self, q_desc: np.ndarray, r_desc: np.ndarray) -> np.ndarray:
         """Q x R float32 similarities; cosine of the descriptors unless overridden."""
@@ -89,23 +94,6 @@ def _coerce(technique: str, key: str, value: Any, default: Any) -> Any:
         return kind(value)
     except (TypeError, ValueError):
         raise VprError(f"technique {technique}: parameter {key} must be {kind.__name__}, got {value!r}") from None
-
-
-def read_image(path: Path | str, *, colour: bool) -> np.ndarray:
-    """The image at `path` as uint8 (BGR if `colour`, else grey); VprError naming the file if unreadable."""
-    import cv2
-
-    path = Path(path)
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError as exc:
-        raise VprError(f"{path}: cannot read the image file ({exc.strerror or exc})") from None
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if image is None:
-        raise VprError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
-    if not colour:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    return image
 
 
 def cosine_similarity(q: np.ndarray, r: np.ndarray) -> np.ndarray:

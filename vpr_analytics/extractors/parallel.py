@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..limits import MAX_PIXELS
 from .base import Extractor, read_image
 
 CHUNK = 16  # images per task
@@ -38,14 +39,15 @@ def _init_worker() -> None:
     cv2.setNumThreads(1)
 
 
-def _describe_chunk(extractor: Extractor, paths: Sequence[Path]) -> np.ndarray:
-    images = [read_image(p, colour=extractor.colour) for p in paths]
+def _describe_chunk(extractor: Extractor, paths: Sequence[Path], max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    images = [read_image(p, colour=extractor.colour, max_pixels=max_pixels) for p in paths]
     return extractor.describe(images)
 
 
 def describe_files(extractor: Extractor, paths: Sequence[Path], *, workers: int | None = None,
-                   progress: bool = True, label: str = "") -> np.ndarray:
-    """N x D float32 descriptors of `paths` (in order); VprError naming the first unreadable file."""
+                   progress: bool = True, label: str = "", max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """N x D float32 descriptors of `paths` (in order); VprError naming the first unreadable file
+    (or the first over `max_pixels`)."""
     workers = workers or default_workers()
     chunks = [list(paths[i:i + CHUNK]) for i in range(0, len(paths), CHUNK)]
     bar = progress_bar(len(paths), label or extractor.name, enabled=progress)
@@ -53,13 +55,13 @@ def describe_files(extractor: Extractor, paths: Sequence[Path], *, workers: int 
         if workers == 1 or len(chunks) == 1:
             parts = []
             for chunk in chunks:
-                parts.append(_describe_chunk(extractor, chunk))
+                parts.append(_describe_chunk(extractor, chunk, max_pixels))
                 bar.update(len(chunk))
             return _stack(parts)
         pool: Executor = (ThreadPoolExecutor(workers) if extractor.pool == "thread"
                           else ProcessPoolExecutor(workers, mp_context=_context(), initializer=_init_worker))
         with pool:
-            futures = [pool.submit(_describe_chunk, extractor, chunk) for chunk in chunks]
+            futures = [pool.submit(_describe_chunk, extractor, chunk, max_pixels) for chunk in chunks]
             parts = []
             try:
                 for fut, chunk in zip(futures, chunks, strict=True):

@@ -88,10 +88,11 @@ def scores_table(sim: np.ndarray, first_query: int = 0) -> pa.Table:
     })
 
 
-def _technique_row(dataset: str, m: TechniqueMatrix, top_k: int | None = None) -> dict[str, Any]:
+def _technique_row(dataset: str, m: TechniqueMatrix, name: str, top_k: int | None = None) -> dict[str, Any]:
     return {
         "dataset": dataset,
         "technique": m.technique,
+        "name": name,
         "source": m.source,
         "descriptor": m.descriptor,
         "encode_seconds": m.encode_seconds,
@@ -113,6 +114,65 @@ def existing_ground_truth(lake: Lake, dataset: str) -> GroundTruth | None:
                                   int(meta["n_queries"][0]), int(meta["n_refs"][0]), kind="lake", source=str(lake.root))
 
 
+@dataclass
+class StoredNames:
+    """The original names the lake stores next to a dataset's id and its techniques' ids (None: older files)."""
+
+    dataset: str | None
+    techniques: dict[str, str | None]
+
+
+def stored_names(lake: Lake, dataset: str) -> StoredNames | None:
+    """The names stored for dataset id `dataset`, None when the lake does not hold it."""
+    if not lake.has_partition("datasets", dataset=dataset):
+        return None
+    with Engine(lake.root) as eng:
+        meta = eng.query("SELECT name FROM datasets WHERE dataset = $d", {"d": dataset})
+        techs = eng.query("SELECT technique, name FROM techniques WHERE dataset = $d", {"d": dataset})
+    name = meta["name"][0] if meta.height == 1 else None
+    return StoredNames(name, dict(zip(techs["technique"].to_list(), techs["name"].to_list(), strict=True)))
+
+
+def technique_ids(names: list[str]) -> list[str]:
+    """The id of each technique name; two names giving one id are refused, both named."""
+    ids: dict[str, str] = {}
+    for name in names:
+        tid = slugify(name, "technique")
+        if tid in ids:
+            if ids[tid] == name:
+                raise VprError(f"technique {name!r} is given more than once")
+            raise VprError(f"technique names {ids[tid]!r} and {name!r} both give the id {tid}; rename one of them")
+        ids[tid] = name
+    return list(ids)
+
+
+def check_names(lake: Lake, dataset_name: str, technique_names: list[str], *, replace: bool,
+                keeps_dataset: bool) -> bool:
+    """Refuse a name whose id the lake holds for a different original name (unless `replace`).
+
+    The dataset's name is always checked; a technique's only when the dataset is kept
+    (its namesake would be replaced). Returns True when, with `replace`, the dataset id is
+    taken over from another name: then the whole dataset is replaced.
+    """
+    dataset = slugify(dataset_name, "dataset")
+    stored = stored_names(lake, dataset)
+    if stored is None:
+        return False
+    if stored.dataset is not None and stored.dataset != dataset_name:
+        if not replace:
+            raise VprError(f"dataset name {dataset_name!r} gives the id {dataset}, which lake {lake.root} holds for "
+                           f"dataset {stored.dataset!r}; pass --replace to replace it, or choose another name")
+        return True
+    if keeps_dataset:
+        for name in technique_names:
+            tid = slugify(name, "technique")
+            old = stored.techniques.get(tid)
+            if old is not None and old != name and not replace:
+                raise VprError(f"technique name {name!r} gives the id {tid}, which dataset {dataset} holds for "
+                               f"technique {old!r}; pass --replace to replace it, or choose another name")
+    return False
+
+
 def ingest(
     lake: Lake,
     dataset: str,
@@ -124,8 +184,13 @@ def ingest(
     wait: bool = True,
     notes: list[str] | None = None,
     top_k: int | None = None,
+    replace_names: bool = False,
 ) -> IngestReport:
     """Write `gt` and every technique's matrix as dataset `dataset`, all or nothing.
+
+    `dataset` and each technique's name are stored as given next to their ids (slugs). A
+    name whose id the lake holds for a different name is refused unless `replace_names`
+    (see `check_names`); two techniques whose names give one id are refused.
 
     With `replace_dataset`, everything the lake held for the dataset (results included)
     is replaced. Otherwise the techniques are added to (or replace their namesakes in) an
@@ -137,20 +202,21 @@ def ingest(
     blocks of queries: ingest.top_k.outcomes_table), so they are exact.
     `score_stats` (min, max, count of each full vector) is written in both modes.
     """
-    dataset = slugify(dataset, "dataset")
+    dataset_name = dataset
+    dataset = slugify(dataset_name, "dataset")
     notes = list(notes or [])
     check_top_k(top_k)
     if not techniques:
         raise VprError(f"nothing to ingest into dataset {dataset}: no technique given")
-    ids = [slugify(m.technique, "technique") for m in techniques]
-    dup = sorted({t for t in ids if ids.count(t) > 1})
-    if dup:
-        raise VprError(f"technique id(s) {dup} given more than once for dataset {dataset}")
+    names = [m.technique for m in techniques]
+    ids = technique_ids(names)
     for m, tid in zip(techniques, ids, strict=True):
         m.technique = tid
     matrices = [check_matrix(m, gt) for m in techniques]
 
     with lake.transaction(wait=wait) as tx:
+        if check_names(lake, dataset_name, names, replace=replace_names, keeps_dataset=not replace_dataset):
+            replace_dataset = True  # --replace: the id is taken over from another dataset name
         if not replace_dataset:
             old = existing_ground_truth(lake, dataset)
             if old is not None and not old.same_pairs(gt):
@@ -169,11 +235,12 @@ def ingest(
             for table in ("datasets", "ground_truth"):
                 tx.replace(table, dataset=dataset)
         tx.write("datasets", pa.Table.from_pylist([{
-            "dataset": dataset, "n_queries": gt.n_queries, "n_refs": gt.n_refs, "source": source,
+            "dataset": dataset, "name": dataset_name, "n_queries": gt.n_queries, "n_refs": gt.n_refs, "source": source,
             "gt_kind": gt.kind, "ingested_at": datetime.now(UTC),
         }]), origin=source)
         tx.write("ground_truth", gt.to_arrow(dataset), origin=gt.source)
-        tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m, top_k) for m in techniques]),
+        tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m, name, top_k)
+                                                     for m, name in zip(techniques, names, strict=True)]),
                  origin=source)
         for m, sim in zip(techniques, matrices, strict=True):
             part = {"dataset": dataset, "technique": m.technique}

@@ -19,10 +19,12 @@ from ..datasets.registry import DatasetEntry
 from ..errors import VprError
 from ..extractors import create
 from ..extractors.base import Extractor
+from ..extractors.image_files import check_image_sizes
 from ..extractors.parallel import describe_files
 from ..lake import Lake
+from ..limits import MAX_PIXELS
 from ..slug import slugify
-from .core import IngestReport, TechniqueMatrix, existing_ground_truth, ingest
+from .core import IngestReport, TechniqueMatrix, check_names, existing_ground_truth, ingest, technique_ids
 from .descriptor_cache import ImageFile, read_cached, write_cache
 from .ground_truth import GroundTruth
 from .readers import read_ground_truth
@@ -58,7 +60,8 @@ def image_set(entry: DatasetEntry, data_dir: Path) -> ImageSet:
     return ImageSet(root, sides[0], sides[1])
 
 
-def ground_truth(entry: DatasetEntry, root: Path, n_queries: int, n_refs: int, notes: list[str]) -> GroundTruth:
+def ground_truth(entry: DatasetEntry, root: Path, n_queries: int, n_refs: int, notes: list[str],
+                 max_ratio: float | None = None) -> GroundTruth:
     """The GT the registry's rule gives for these image counts."""
     if entry.gt_rule == "tolerance":
         assert entry.gt_n is not None
@@ -67,7 +70,7 @@ def ground_truth(entry: DatasetEntry, root: Path, n_queries: int, n_refs: int, n
                          "assumes frame i of both sides shows the same place")
         return GroundTruth.tolerance(n_queries, n_refs, entry.gt_n, source=f"{entry.name}: same frame +-{entry.gt_n}")
     assert entry.gt_file is not None
-    gt = read_ground_truth(root / entry.gt_file, n_queries, n_refs, notes=notes)
+    gt = read_ground_truth(root / entry.gt_file, n_queries, n_refs, notes=notes, max_ratio=max_ratio)
     if gt.n_queries != n_queries:
         raise VprError(f"{root / entry.gt_file}: ground truth covers {gt.n_queries} queries but "
                        f"{root / entry.queries} holds {n_queries} images")
@@ -90,11 +93,11 @@ def make_extractors(entry: DatasetEntry, techniques: list[str], overrides: dict[
 
 
 def describe_side(lake: Lake, dataset: str, extractor: Extractor, files: list[ImageFile], cached: dict,
-                  *, workers: int | None, progress: bool) -> tuple[np.ndarray, int]:
+                  *, workers: int | None, progress: bool, max_pixels: int = MAX_PIXELS) -> tuple[np.ndarray, int]:
     """Descriptors of one side's files (cache first), and how many were described anew."""
     missing = [f for f in files if (f.side, f.image_id) not in cached]
     fresh = (describe_files(extractor, [f.path for f in missing], workers=workers, progress=progress,
-                            label=f"{extractor.name} {files[0].side}") if missing else None)
+                            label=f"{extractor.name} {files[0].side}", max_pixels=max_pixels) if missing else None)
     dim = fresh.shape[1] if fresh is not None else len(next(iter(cached.values())))
     desc = np.empty((len(files), dim), dtype=np.float32)
     if fresh is not None:
@@ -124,19 +127,30 @@ def ingest_images(
     replace_dataset: bool = False,
     wait: bool = True,
     top_k: int | None = None,
+    replace_names: bool = False,
+    max_pixels: int = MAX_PIXELS,
+    max_ratio: float | None = None,
 ) -> tuple[IngestReport, list[TechniqueRun]]:
     """Describe and match the dataset's images with each technique and ingest the matrices.
 
     Techniques are added to (or replace their namesakes in) the lake's dataset when its
-    GT is the same; `replace_dataset` replaces the whole dataset instead.
+    GT is the same; `replace_dataset` replaces the whole dataset instead. Names are
+    checked against the lake's before any image is described (`replace_names`: see
+    `ingest.core.check_names`); so are the dimensions of every image (`max_pixels`).
     """
     if not techniques:
         raise VprError("no technique given (e.g. --techniques hog,cohog,sad)")
-    dataset = slugify(dataset or entry.name, "dataset")
+    dataset_name = dataset or entry.name
+    dataset = slugify(dataset_name, "dataset")
+    technique_ids([prefix + name for name in techniques])
+    if check_names(lake, dataset_name, [prefix + name for name in techniques], replace=replace_names,
+                   keeps_dataset=not replace_dataset):
+        replace_dataset = True
     extractors = make_extractors(entry, techniques, overrides or {})
     images = image_set(entry, Path(data_dir))
+    check_image_sizes([f.path for f in images.queries + images.refs], max_pixels)
     notes: list[str] = []
-    gt = ground_truth(entry, images.root, len(images.queries), len(images.refs), notes)
+    gt = ground_truth(entry, images.root, len(images.queries), len(images.refs), notes, max_ratio)
     if not replace_dataset:
         old = existing_ground_truth(lake, dataset)
         if old is not None and not old.same_pairs(gt):
@@ -147,8 +161,10 @@ def ingest_images(
         files = images.queries + images.refs
         cached = read_cached(lake, dataset, name, ext.params_hash, files) if use_cache else {}
         t0 = time.perf_counter()
-        q_desc, n_q = describe_side(lake, dataset, ext, images.queries, cached, workers=workers, progress=progress)
-        r_desc, n_r = describe_side(lake, dataset, ext, images.refs, cached, workers=workers, progress=progress)
+        q_desc, n_q = describe_side(lake, dataset, ext, images.queries, cached, workers=workers, progress=progress,
+                                    max_pixels=max_pixels)
+        r_desc, n_r = describe_side(lake, dataset, ext, images.refs, cached, workers=workers, progress=progress,
+                                    max_pixels=max_pixels)
         t1 = time.perf_counter()
         sim = ext.similarity(q_desc, r_desc)
         t2 = time.perf_counter()
@@ -164,8 +180,8 @@ def ingest_images(
         ))
         cache[name] = ([(images.queries, q_desc), (images.refs, r_desc)], ext.params_hash, n_new)
         del q_desc, r_desc
-    report = ingest(lake, dataset, gt, matrices, source=f"images {images.root}", replace_dataset=replace_dataset,
-                    wait=wait, notes=notes, top_k=top_k)
+    report = ingest(lake, dataset_name, gt, matrices, source=f"images {images.root}",
+                    replace_dataset=replace_dataset, wait=wait, notes=notes, top_k=top_k, replace_names=replace_names)
     del matrices
     # the ingest may have replaced the dataset, cache partition included: write what is missing or new
     stale = {name: (parts, h) for name, (parts, h, n_new) in cache.items()

@@ -103,10 +103,13 @@ def ingest_vprbench(
     replace_dataset: bool | None = None,
     wait: bool = True,
     top_k: int | None = None,
+    replace_names: bool = False,
 ) -> IngestReport:
     """Ingest dataset `dataset` of the VPR-Bench tree at `root` (every technique, or those named).
 
-    Folder names are matched by slug, so `SPEDTEST` and `spedtest` find the same folder.
+    Folder names are matched by slug, so `SPEDTEST` and `spedtest` find the same folder;
+    the folders' own names are stored as the dataset's and techniques' names
+    (`replace_names`: see `ingest.core.check_names`).
     By default all techniques replace the whole dataset; naming techniques adds them to
     (or replaces them in) a dataset already in the lake with the same GT. `top_k`: see
     `ingest.core.ingest` (top-K storage of `scores`).
@@ -133,7 +136,7 @@ def ingest_vprbench(
     notes: list[str] = []
     matrices = []
     for tid in chosen:
-        matrix, top1, query_ids = read_precomputed(available[tid] / MATCHES_FILE, tid)
+        matrix, top1, query_ids = read_precomputed(available[tid] / MATCHES_FILE, available[tid].name)
         if not np.array_equal(query_ids, np.arange(matrix.similarity.shape[0])):
             notes.append(f"{tid}: stored query ids are not 0..Q-1 in order; rows are taken as queries 0..Q-1")
         bad = top1_disagreements(matrix.similarity, top1)
@@ -149,4 +152,4 @@ def ingest_vprbench(
     if replace_dataset is None:
         replace_dataset = not techniques
     return ingest(lake, matches.name, gt, matrices, source=str(root), replace_dataset=replace_dataset,
-                  wait=wait, notes=notes, top_k=top_k)
+                  wait=wait, notes=notes, top_k=top_k, replace_names=replace_names)
