@@ -38,6 +38,9 @@ SUBPROCESS_TIMEOUT = 30  # seconds: a run that takes longer counts as a hang
 INPROCESS_TIMEOUT = 30
 SUBPROCESS_MEMORY = 6 << 30  # address-space cap of a fuzzed `vpr` process: no terabyte allocation can succeed
 MAIN = "from vpr_analytics.cli.main import main; main()"
+# main() with the process's peak resident memory (ru_maxrss, KiB) printed on stdout at exit
+MEASURED = ("import resource, sys\ntry:\n    from vpr_analytics.cli.main import main; main()\nfinally:\n"
+            "    print(f'\\nVPR_PEAK_KB={resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}', file=sys.__stdout__)")
 
 
 # --- running vpr and judging the outcome -------------------------------------------------
@@ -94,15 +97,25 @@ def _limit_memory() -> None:  # pragma: no cover - runs in the child
     resource.setrlimit(resource.RLIMIT_AS, (SUBPROCESS_MEMORY, SUBPROCESS_MEMORY))
 
 
-def run_main(args: list[str], cwd: Path, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+def run_main(args: list[str], cwd: Path, env: dict[str, str] | None = None, *,
+             code: str = MAIN) -> subprocess.CompletedProcess:
     """`vpr ARGS` through `main()` in a fresh, memory-capped process; a hang fails the test."""
     full_env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(cwd), "NO_COLOR": "1",
                 "PYTHONWARNINGS": "default", **(env or {})}
     try:
-        return subprocess.run([sys.executable, "-c", MAIN, *[str(a) for a in args]], cwd=cwd, env=full_env,
+        return subprocess.run([sys.executable, "-c", code, *[str(a) for a in args]], cwd=cwd, env=full_env,
                               capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT, preexec_fn=_limit_memory)
     except subprocess.TimeoutExpired:
         raise AssertionError(f"vpr {args} still running after {SUBPROCESS_TIMEOUT} s") from None
+
+
+def run_measured(args: list[str], cwd: Path, env: dict[str, str] | None = None) -> tuple[subprocess.CompletedProcess, float]:
+    """`run_main`, and the process's peak resident memory in MB (ru_maxrss); the marker is cut from stdout."""
+    proc = run_main(args, cwd, env, code=MEASURED)
+    head, sep, peak = proc.stdout.rpartition("\nVPR_PEAK_KB=")
+    assert sep, f"no peak memory reported: {proc.stdout!r} {proc.stderr!r}"
+    proc.stdout = head
+    return proc, int(peak.strip()) / 1024
 
 
 def assert_main_failed_cleanly(proc: subprocess.CompletedProcess) -> None:

@@ -7,9 +7,9 @@ checked member by member before anything is written: absolute names, `..` compon
 links pointing outside the destination and special files are refused. The dataset
 folder found inside is moved to `DEST/<first registry folder>`.
 
-What a fetch writes is bounded (docs/methods.md §8): the download and the unpacked
-members each by a limit (`--max-bytes`, else the source's declared `unpacked_bytes`,
-else DEFAULT_MAX_BYTES). A zip member's declared size may be at most `--max-ratio` times
+What a fetch writes is bounded (docs/methods.md §8): the unpacked members by a limit
+(`--max-bytes`, else the source's declared `unpacked_bytes`, else DEFAULT_MAX_BYTES), the
+download by the same limit plus 10% and 1 MiB. A zip member's declared size may be at most `--max-ratio` times
 its compressed size and the members' sizes must add up to within the limit before
 anything is written; then the bytes each member really inflates to are counted while
 they are written. A tar's decompressed stream may grow to at most `--max-ratio` times
@@ -309,8 +309,9 @@ def fetch(entry: DatasetEntry, dest: Path, *, source: int | None = None, progres
           max_bytes: int | None = None, max_ratio: float = MAX_RATIO) -> Path:
     """Download, verify and unpack the dataset into `dest/<folder>`; the folder it ends in.
 
-    `max_bytes` bounds the download and the unpacked data (default: the source's declared
-    `unpacked_bytes`, else DEFAULT_MAX_BYTES); `max_ratio` bounds each member's compression.
+    `max_bytes` bounds the unpacked data (default: the source's declared `unpacked_bytes`,
+    else DEFAULT_MAX_BYTES), and the download to 10% + 1 MiB more; `max_ratio` bounds each
+    member's compression.
     """
     final = dest / entry.folders[0]
     if (final / entry.queries).is_dir() and (final / entry.refs).is_dir():
@@ -326,8 +327,9 @@ def fetch(entry: DatasetEntry, dest: Path, *, source: int | None = None, progres
     for src in chosen:
         target = dest / ".downloads" / f"{entry.name}-{archive_name(src)}"
         limit = max_bytes or src.unpacked_bytes or DEFAULT_MAX_BYTES
-        try:
-            path = download(src.url, target, sha256=src.sha256, progress=progress, max_bytes=limit)
+        try:  # an archive of incompressible files is a little larger than what it unpacks to
+            path = download(src.url, target, sha256=src.sha256, progress=progress,
+                            max_bytes=limit + limit // 10 + (1 << 20))
         except VprError as exc:
             errors.append(str(exc))
             continue

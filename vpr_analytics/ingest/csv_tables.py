@@ -165,7 +165,9 @@ def check_ids(ids: np.ndarray, name: str, source: str, where: Callable[[int], st
         else (ids < 0) | (ids >= 2**31)
     if bad.any():
         i = int(np.argmax(bad))
-        raise VprError(f"{source}: {where(i)}: {name} {ids[i]!r} is not an integer id in 0..{2**31 - 1}")
+        value = float(ids[i])
+        shown = str(int(value)) if np.isfinite(value) and value == int(value) else repr(value)
+        raise VprError(f"{source}: {where(i)}: {name} {shown} is not an integer id in 0..{2**31 - 1}")
     return ids.astype(np.int64)
 
 
