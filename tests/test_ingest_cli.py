@@ -257,7 +257,11 @@ def test_real_vprbench_cli(tmp_path):
 def test_ingesting_a_technique_again_replaces_it(lake, tmp_path):
     # `first` was arange(12) (top-1 = ref 3 everywhere); the new matrix puts each query's maximum on ref 0
     np.save(tmp_path / "again.npy", np.array([[9.0, 0, 0, 0], [9.0, 0, 0, 0], [9.0, 0, 0, 0]]))
+    # `FIRST` gives the id of `first` under another name: refused, unless --replace says so
     res = run(lake, "ingest", "matrix", tmp_path / "again.npy", "-d", "toy", "-t", "FIRST", "--gt-tolerance", "0")
+    assert res.exit_code == 1 and "technique name 'FIRST' gives the id first" in str(res.exception)
+    res = run(lake, "ingest", "matrix", tmp_path / "again.npy", "-d", "toy", "-t", "FIRST", "--gt-tolerance", "0",
+              "--replace")
     assert res.exit_code == 0, res.output
     with Engine(lake) as eng:
         got = eng.query("SELECT technique, top1_ref_id, correct FROM outcomes WHERE dataset = 'toy' ORDER BY query_id")
