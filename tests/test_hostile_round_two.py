@@ -284,6 +284,9 @@ VALID = {
                                                      "-d", "tiny", "-t", "t", "--gt-tolerance", "0"],
     "ingest matrix (.npz)": lambda ws: ["ingest", "matrix", ws.write("ok.npz", _npz_bytes()), "--key", "a",
                                         "-d", "tiny", "-t", "t", "--gt-tolerance", "0"],
+    "ingest descriptors (.mat)": lambda ws: ["ingest", "descriptors", "-d", "tiny", "-t", "t", "--queries",
+                                             ws.write("q.mat", _valid_mat()), "--refs", ws.write("r.npy", npy_bytes(SIM)),
+                                             "--gt-tolerance", "0"],
     "ingest vprbench": lambda ws: ["ingest", "vprbench", vprbench_tree(ws.inputs / "tree"), "-d", "ds"],
     "fetch": lambda ws: ["fetch", "fz", "--dest", ws.dest, "-q", "--registry", fetch_registry(ws, _valid_zip(), ".zip")],
     "ingest images": lambda ws: ["ingest", "images", "-d", "gardens", "--data-dir", gardens(ws), "-t", "sad", "-q"],
@@ -301,6 +304,42 @@ def _valid_zip() -> bytes:
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("ds/queries/1.png", b"x")
         zf.writestr("ds/refs/1.png", b"y")
+    return buf.getvalue()
+
+
+def _mat_element(kind: int, data: bytes) -> bytes:
+    return struct.pack("<II", kind, len(data)) + data + b"\0" * (-len(data) % 8)
+
+
+MAT_HEADER = b"MATLAB 5.0 MAT-file, hostile".ljust(116, b" ") + b"\0" * 8 + struct.pack("<H", 0x0100) + b"IM"
+
+
+def mat_cell_bomb(rows: int, cols: int) -> bytes:
+    """A ~100-byte v5 .mat declaring a rows x cols cell array (scipy would allocate it first)."""
+    body = (_mat_element(6, struct.pack("<II", 1, 0)) + _mat_element(5, struct.pack("<ii", rows, cols))
+            + _mat_element(1, b"c"))
+    return MAT_HEADER + _mat_element(14, body)
+
+
+def mat_zeros_bomb(rows: int, cols: int) -> bytes:
+    """A v5 .mat whose one compressed variable is a rows x cols double matrix of zeros (~1030:1)."""
+    n = rows * cols * 8
+    head = (_mat_element(6, struct.pack("<II", 6, 0)) + _mat_element(5, struct.pack("<ii", rows, cols))
+            + _mat_element(1, b"d") + struct.pack("<II", 9, n))
+    deflate = zlib.compressobj(9)
+    parts = [deflate.compress(struct.pack("<II", 14, len(head) + n) + head)]
+    chunk = bytes(1 << 20)
+    for start in range(0, n, len(chunk)):
+        parts.append(deflate.compress(chunk[:min(len(chunk), n - start)]))
+    compressed = b"".join(parts) + deflate.flush()
+    return MAT_HEADER + struct.pack("<II", 15, len(compressed)) + compressed
+
+
+def _valid_mat() -> bytes:
+    import scipy.io
+
+    buf = io.BytesIO()
+    scipy.io.savemat(buf, {"d": SIM}, do_compression=True)
     return buf.getvalue()
 
 
@@ -385,6 +424,29 @@ def test_2_variant_a_member_lying_about_its_size_is_stopped(ws, baselines):
                          matrix_args(path, "--key", "bomb"))
     assert error == f"Error: {path}[bomb]: not a readable .npy file (Bad CRC-32 for file 'bomb.npy')"
     bounded(peak, baselines, "ingest matrix (.npz)")
+
+
+def descriptor_args(queries: Path, ws: Workspace) -> list:
+    return ["ingest", "descriptors", "-d", "d", "-t", "t", "--queries", queries, "--refs",
+            ws.write("r.npy", npy_bytes(SIM)), "--gt-tolerance", "0"]
+
+
+def test_2_variant_mat_cell_array_declaring_900_million_elements(ws, baselines):
+    # scipy's loadmat allocates a declared cell array before reading it: 7 GB for this 100-byte file
+    path = ws.write("q.mat", mat_cell_bomb(30000, 30000))
+    error, peak = attack(ws, "2 variant: 100-byte .mat declaring a 30000 x 30000 cell array",
+                         descriptor_args(path, ws))
+    assert error == f"Error: {path}: variable c is a cell array, not a numeric matrix"
+    bounded(peak, baselines, "ingest descriptors (.mat)")
+
+
+def test_2_variant_mat_compressed_variable_beyond_the_ratio(ws, baselines):
+    path = ws.write("q.mat", mat_zeros_bomb(20000, 2000))  # 320 MB of zeros in ~310 KB
+    error, peak = attack(ws, "2 variant: .mat with a 320 MB compressed variable of zeros",
+                         descriptor_args(path, ws))
+    assert error.startswith(f"Error: {path}: variable 1 inflates to more than ")
+    assert error.endswith("above --max-ratio 1000 (a decompression bomb?)")
+    bounded(peak, baselines, "ingest descriptors (.mat)")
 
 
 # --- 3. long-format CSV guessed as a wide matrix -----------------------------------------------------

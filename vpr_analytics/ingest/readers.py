@@ -16,6 +16,7 @@ import pyarrow as pa
 from ..errors import VprError
 from .csv_tables import check_ids, first_duplicate, gt_pairs_csv, pivot_long, score_matrix_csv
 from .ground_truth import GroundTruth
+from .mat_files import read_mat
 from .safe_pickle import load_npy, load_npz
 
 MATRIX_SUFFIXES = (".npy", ".npz", ".csv", ".parquet")
@@ -242,35 +243,7 @@ def read_descriptors(path: Path | str, key: str | None = None, *, max_ratio: flo
     elif suffix == ".npz":
         a = pick_key(load_npz(path, max_ratio=max_ratio), key, path)
     else:
-        a = _read_mat(path, key, max_ratio)
+        a = read_mat(path, key, pick_key, max_ratio)
     a = _numeric_2d(a, path, "descriptor matrix")
     finite_or_error(a, path, "descriptors")
     return a
-
-
-def _read_mat(path: Path, key: str | None, max_ratio: float | None = None) -> np.ndarray:
-    import scipy.io
-
-    try:
-        data = scipy.io.loadmat(path)
-    except NotImplementedError:  # scipy: "Please use HDF reader for matlab v7.3 files"
-        return _read_mat_v73(path, key)
-    except Exception as exc:  # scipy decoding hostile bytes: MatReadError, zlib.error, ValueError, ...
-        raise VprError(f"{path}: not a readable MATLAB .mat file ({type(exc).__name__}: {_first_line(exc)})") from None
-    arrays = {k: v for k, v in data.items() if not k.startswith("__") and isinstance(v, np.ndarray)}
-    return pick_key(arrays, key, path)
-
-
-def _read_mat_v73(path: Path, key: str | None) -> np.ndarray:
-    try:
-        import h5py  # type: ignore[import-not-found]
-    except ImportError:
-        raise VprError(f"{path}: is a MATLAB v7.3 (HDF5) file, which needs h5py (pip install h5py), "
-                       "or save it with MATLAB's -v7 option") from None
-    try:
-        with h5py.File(path, "r") as fh:
-            arrays = {k: v for k, v in fh.items() if isinstance(v, h5py.Dataset)}
-            chosen = pick_key(arrays, key, path)  # type: ignore[arg-type]
-            return np.asarray(chosen[()]).T  # MATLAB is column-major: h5py sees the dimensions reversed
-    except OSError as exc:
-        raise VprError(f"{path}: not a readable MATLAB v7.3 file ({exc})") from None
