@@ -15,7 +15,7 @@ from typing import IO
 
 import numpy as np
 
-from ..errors import VprError
+from ..errors import VprError, opening
 from ..limits import MAX_RATIO, check_ratio
 
 MemberReader = Callable[[IO[bytes], str, int], np.ndarray]
@@ -65,18 +65,15 @@ class NpzArchive(Mapping[str, np.ndarray]):
 def npz_archive(path: Path | str, read_member: MemberReader, *, max_ratio: float | None = None) -> NpzArchive:
     """The archive's members, from its central directory (nothing is inflated yet)."""
     path = Path(path)
-    try:
-        with zipfile.ZipFile(path) as zf:
-            infos = {}
-            for info in zf.infolist():
-                if not info.is_dir():
-                    infos[info.filename[:-4] if info.filename.endswith(".npy") else info.filename] = info
-    except FileNotFoundError:
-        raise VprError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise VprError(f"{path}: is a folder, not a .npz file") from None
-    except PermissionError:
-        raise VprError(f"{path}: permission denied") from None
-    except Exception as exc:  # zipfile on hostile bytes: BadZipFile, OverflowError, ValueError, ...
-        raise VprError(f"{path}: not a readable .npz archive ({_problem(exc)})") from None
+    with opening(path, ".npz file"):
+        try:
+            with zipfile.ZipFile(path) as zf:
+                infos = {}
+                for info in zf.infolist():
+                    if not info.is_dir():
+                        infos[info.filename[:-4] if info.filename.endswith(".npy") else info.filename] = info
+        except (FileNotFoundError, IsADirectoryError, PermissionError):
+            raise  # named by `opening`
+        except Exception as exc:  # zipfile on hostile bytes: BadZipFile, OverflowError, ValueError, ...
+            raise VprError(f"{path}: not a readable .npz archive ({_problem(exc)})") from None
     return NpzArchive(path, infos, read_member, MAX_RATIO if max_ratio is None else max_ratio)

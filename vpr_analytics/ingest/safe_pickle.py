@@ -38,7 +38,7 @@ from typing import IO, Any, ClassVar
 import numpy as np
 from numpy.lib import format as npformat
 
-from ..errors import VprError
+from ..errors import VprError, opening
 from ..limits import CountingReader, shown_bytes
 from .npz import NpzArchive, npz_archive
 
@@ -405,17 +405,10 @@ def _read_chunks(reader: CountingReader, dtype: np.dtype, count: int) -> np.ndar
 def load_npy(path: Path | str) -> np.ndarray:
     """The array stored in a .npy file; object arrays via the restricted unpickler."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            size = fh.seek(0, 2)
-            fh.seek(0)
-            return read_npy(fh, str(path), size)
-    except FileNotFoundError:
-        raise VprError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise VprError(f"{path}: is a folder, not a .npy file") from None
-    except PermissionError:
-        raise VprError(f"{path}: permission denied") from None
+    with opening(path, ".npy file"), open(path, "rb") as fh:
+        size = fh.seek(0, 2)
+        fh.seek(0)
+        return read_npy(fh, str(path), size)
 
 
 def load_npz(path: Path | str, *, max_ratio: float | None = None) -> NpzArchive:
