@@ -119,3 +119,18 @@ def test_unreadable_image_names_the_file(tmp_path):
         read_image(bad, colour=False)
     with pytest.raises(VprError, match="missing.png: cannot read"):
         describe_files(create("sad"), [tmp_path / "missing.png"], workers=1, progress=False)
+
+
+@pytest.mark.parametrize("ext", [".png", ".jpg", ".bmp", ".tiff", ".webp"])
+def test_image_size_from_the_header_matches_the_decoder(tmp_path, ext):
+    import cv2
+
+    from vpr_analytics.extractors.image_files import image_size
+
+    image = np.random.default_rng(3).integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    path = tmp_path / f"i{ext}"
+    assert cv2.imwrite(str(path), image)
+    assert image_size(path) == (53, 37)
+    assert read_image(path, colour=True).shape == (37, 53, 3)
+    with pytest.raises(VprError, match=r"53 x 37 = 1961 pixels exceeds --max-pixels \(1960\)"):
+        read_image(path, colour=False, max_pixels=1960)

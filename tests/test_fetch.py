@@ -208,3 +208,21 @@ def test_link_inside_destination_is_allowed(tmp_path):
 def test_no_downloadable_source(tmp_path):
     with pytest.raises(VprError, match="no downloadable source.*bit.ly"):
         fetch(get_entry("nordland"), tmp_path, progress=False)
+
+
+def test_size_arguments():
+    from vpr_analytics.limits import parse_bytes
+
+    assert parse_bytes("1000") == 1000
+    assert parse_bytes("5K") == 5 * 1024 and parse_bytes("1.5GiB") == 3 * 2**29 and parse_bytes("20g") == 20 * 2**30
+    with pytest.raises(VprError, match="--max-bytes: 'lots' is not a size"):
+        parse_bytes("lots")
+
+
+def test_max_bytes_bounds_the_download(server, tmp_path):
+    server.files["/gp.zip"] = gardens_zip()
+    reg = registry_for(tmp_path, server.url + "/gp.zip", None)
+    with pytest.raises(VprError, match="the server announces .* more than --max-bytes allows"):
+        download(server.url + "/gp.zip", tmp_path / "gp.zip", progress=False, max_bytes=100)
+    assert not (tmp_path / "gp.zip.part").exists()
+    assert fetch(get_entry("gp", [reg]), tmp_path / "raw", progress=False, max_bytes=10**6).is_dir()

@@ -165,3 +165,46 @@ def test_real_python2_pickles_load():
     assert data.shape == (6,) and data[3].shape == (111, 111)
     gt = load_npy(VPRBENCH / "datasets" / "corridor" / "ground_truth_new.npy")
     assert gt.shape == (111, 2) and list(gt[0, 1]) == [0, 1, 2]
+
+
+def test_dtype_bytes_counts_what_numpy_allocates():
+    from vpr_analytics.ingest.safe_pickle import dtype_bytes
+
+    # 16384 x 8192 object pointers of 8 bytes: 2**14 * 2**13 * 2**3 = 2**30
+    assert dtype_bytes(np.dtype(("O", (16384, 8192)))) == 2**30
+    # a structured record: 4 + 2 x 3 x 8 = 52 bytes
+    assert dtype_bytes(np.dtype([("a", "<i4"), ("b", "<f8", (2, 3))])) == 52
+    # a dtype rebuilt to claim 8 bytes while its sub-array is 1000 x 1000 objects
+    lying = np.dtype("V8", False, True)
+    lying.__setstate__((3, "|", (np.dtype("O"), (1000, 1000)), None, None, 8, 1, 63))
+    assert lying.itemsize == 8 and dtype_bytes(lying) == 8 * 10**6
+
+
+def test_implied_elements_counts_shared_lists_at_every_use():
+    from vpr_analytics.ingest.safe_pickle import implied_elements
+
+    inner = [1.0, 2.0, 3.0]
+    # root list (1) + 4 references to inner (4 x (1 + 3)) = 17
+    assert implied_elements([inner] * 4, "x", 100) == 17
+    with pytest.raises(VprError, match="implies 17 elements"):
+        implied_elements([inner] * 4, "x", 16)
+    loop: list = []
+    loop.append(loop)
+    with pytest.raises(VprError, match="contains itself"):
+        implied_elements(loop, "x", 100)
+    deep: list = []
+    for _ in range(100_000):  # no recursion: a list nested 100000 deep is walked iteratively
+        deep = [deep]
+    assert implied_elements(deep, "x", 10**6) == 100_001
+
+
+def test_a_dtype_used_by_an_array_cannot_be_rebuilt(tmp_path):
+    # BUILD on a dtype an array already uses would make numpy read past the array's buffer:
+    # dtype('V8') (memo 1), an array of it with 8 bytes of data, then BUILD on memo 1 claiming 1 MiB
+    state = b"(K\x03X\x01\x00\x00\x00|NNNJ\x00\x00\x10\x00K\x01K\x00tb"
+    hostile = (b"\x80\x02cnumpy\ndtype\nX\x02\x00\x00\x00V8\x89\x88\x87R" + b"q\x01"
+               + b"cnumpy.core.multiarray\n_reconstruct\ncnumpy\nndarray\nK\x00\x85C\x01b\x87R"
+               + b"(K\x01K\x01\x85h\x01\x89C\x08\x00\x00\x00\x00\x00\x00\x00\x00tb0" + b"h\x01" + state + b".")
+    path = write_object_npy(tmp_path / "rebuild.npy", hostile)
+    with pytest.raises(VprError, match="BUILD on a .* that is not a new numpy array or dtype"):
+        load_npy(path)

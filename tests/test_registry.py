@@ -93,3 +93,22 @@ def test_missing_folder_message_lists_candidates_and_fetch(tmp_path):
     assert "vpr fetch gardens" in text and "GardensPoint_Walking.zip" in text
     with pytest.raises(VprError, match="Download it from https://bit.ly/2QVBOym"):
         get_entry("nordland").locate(tmp_path)
+
+
+def test_sources_declare_their_unpacked_size(tmp_path):
+    path = tmp_path / "r.toml"
+    path.write_text('[datasets.x]\ntitle = "x"\nqueries = "q"\nrefs = "r"\ngt = { rule = "tolerance", n = 0 }\n'
+                    'sources = [{ url = "https://example.org/x.zip", unpacked_bytes = 123456 }]\n')
+    assert get_entry("x", [path]).sources[0].unpacked_bytes == 123456
+    path.write_text(path.read_text().replace("123456", "-1"))
+    with pytest.raises(VprError, match=r"datasets\.x\.sources\[0\]\.unpacked_bytes: must be a whole number of bytes"):
+        load_registry([path])
+
+
+@pytest.mark.parametrize("folder", ["../up", "/abs", "a/../../b", ".", "C:\\\\x"])
+def test_folders_stay_inside_the_data_dir(tmp_path, folder):
+    path = tmp_path / "r.toml"
+    path.write_text(f'[datasets.x]\ntitle = "x"\nfolders = ["ok", "{folder}"]\nqueries = "q"\nrefs = "r"\n'
+                    'gt = { rule = "tolerance", n = 0 }\n')
+    with pytest.raises(VprError, match=rf"{path}: datasets\.x\.folders: .* is not a relative path inside"):
+        load_registry([path])

@@ -44,8 +44,14 @@ def _jpeg_size(fh: IO[bytes], path: Path) -> tuple[int, int]:
         byte = fh.read(1)
         if not byte:
             raise VprError(f"{path}: not a readable image (a JPEG that ends before its frame header)")
-        if byte != b"\xff":
-            continue
+        if byte != b"\xff":  # bytes between segments (libjpeg skips them): find the next marker
+            block = fh.read(1 << 16)
+            at = block.find(b"\xff")
+            if at < 0 and len(block) < 1 << 16:
+                raise VprError(f"{path}: not a readable image (a JPEG that ends before its frame header)")
+            fh.seek((at + 1 if at >= 0 else len(block)) - len(block), os.SEEK_CUR)
+            if at < 0:
+                continue
         marker = fh.read(1)
         while marker == b"\xff":  # fill bytes
             marker = fh.read(1)

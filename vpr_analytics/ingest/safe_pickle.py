@@ -113,7 +113,7 @@ class RestrictedUnpickler(pickle._Unpickler):  # type: ignore[name-defined,misc]
         self.limit = ALLOCATION_PER_BYTE * size + ALLOCATION_SLACK
         self.spent = 0
         self.fresh: dict[int, Any] = {}  # id -> array or dtype built by this pickle whose state may still be set
-        self.bound: set[int] = set()  # ids of dtypes an array or another dtype already uses: never rebuilt
+        self.bound: dict[int, Any] = {}  # dtypes an array or another dtype already uses (by id): never rebuilt
         self.allowed = self._allowed()
 
     # --- the budget -------------------------------------------------------------------
@@ -127,7 +127,7 @@ class RestrictedUnpickler(pickle._Unpickler):  # type: ignore[name-defined,misc]
 
     def _bind(self, *values: Any) -> None:
         for d in _dtypes_in(values):
-            self.bound.add(id(d))
+            self.bound[id(d)] = d  # kept alive, so its id cannot be reused by a new dtype
             self.fresh.pop(id(d), None)
 
     # --- the globals a pickle may name ------------------------------------------------
