@@ -3,7 +3,7 @@
 A file starts with a header of `--` comment lines:
 
     -- name: metrics/pr_curve
-    -- description: precision/recall points, one per distinct threshold (SPEC 1)
+    -- description: precision/recall points, one per distinct threshold (docs/methods.md §1)
     -- param: dataset      the dataset id
     -- param: recall_base  'all' (default convention) or 'queries'
 

@@ -1,5 +1,5 @@
 -- name: complementarity/bounds
--- description: Bounds of C_BA over a set of datasets (SPEC 2, thesis eqs. 3.4-3.6): per ordered
+-- description: Bounds of C_BA over a set of datasets (docs/methods.md §2, thesis eqs. 3.4-3.6): per ordered
 -- description: pair, n_datasets = datasets where both techniques exist, lower L = min, median Q,
 -- description: upper U = max of C_BA over those datasets where it is defined (NaN values, A never
 -- description: wrong, are left out; all-NaN gives NULL). Reads the view pair_complementarity

@@ -1,5 +1,5 @@
 -- name: complementarity/jaccard_overlap
--- description: Overlap of the proposed matches (SPEC 2, Decision): with P_t = {(q, m_t(q))} the
+-- description: Overlap of the proposed matches (docs/methods.md §2, Decision): with P_t = {(q, m_t(q))} the
 -- description: set of (query, proposed top-1 ref) pairs of technique t, jaccard_overlap =
 -- description: N_AB / (N_A + N_B - N_AB), N_AB = |P_A n P_B|, N_t = |P_t|; jaccard_distance =
 -- description: 1 - jaccard_overlap. Edge rule (the only place it lives): 0/0 (both sets empty) is

@@ -1,5 +1,5 @@
 -- name: complementarity/mape
--- description: Maximum achievable performance estimate of a pair (SPEC 2): MAPE = (T + W + X) / Y,
+-- description: Maximum achievable performance estimate of a pair (docs/methods.md §2): MAPE = (T + W + X) / Y,
 -- description: the accuracy of an oracle that picks whichever of A, B is right. Y >= 1 for every
 -- description: pair present. Reads the view pair_contingency (complementarity/pair_contingency).
 SELECT dataset,

@@ -1,5 +1,5 @@
 -- name: complementarity/oracle_matrix
--- description: Oracle support (SPEC 2, beyond the thesis): the queries x techniques outcome matrix
+-- description: Oracle support (docs/methods.md §2, beyond the thesis): the queries x techniques outcome matrix
 -- description: of a dataset in long form (query_id, technique, correct), ordered query-major, for
 -- description: pivoting into a boolean matrix whose column unions give k-way oracle accuracies.
 -- param: dataset  the dataset id

@@ -1,5 +1,5 @@
 -- name: complementarity/oracle_union
--- description: k-way oracle of one subset (SPEC 2, beyond the thesis): the accuracy of the union
+-- description: k-way oracle of one subset (docs/methods.md §2, beyond the thesis): the accuracy of the union
 -- description: of the correct sets of the techniques in the view oracle_members (technique):
 -- description: n_correct = queries at least one member gets right, oracle_accuracy = n_correct / Y
 -- description: with Y = the dataset's queries answered by any member.

@@ -1,6 +1,6 @@
 -- name: complementarity/pair_contingency
 -- description: The 2x2 table of every ordered pair (primary A, secondary B) of distinct techniques
--- description: of a dataset (SPEC 2), over the queries both answered: X = both correct
+-- description: of a dataset (docs/methods.md §2), over the queries both answered: X = both correct
 -- description: (both_correct), W = A right & B wrong (primary_only), T = A wrong & B right
 -- description: (secondary_only), F = both wrong (both_wrong), Y = X + W + T + F (n_queries).
 -- param: dataset  the dataset id

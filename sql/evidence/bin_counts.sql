@@ -1,6 +1,6 @@
 -- name: evidence/bin_counts
 -- description: Per technique, model and bin b (all B bins, empty ones included): X_b training
--- description: queries in the bin, W_b correct and Y_b wrong among them (SPEC 3). Reads
+-- description: queries in the bin, W_b correct and Y_b wrong among them (docs/methods.md §3). Reads
 -- description: evidence_calibrated, evidence_training, evidence_calibration and evidence_bin_ids
 -- description: (bin = 0 .. B-1, registered by evidence.fit_evidence: no recursive CTE, for Spark).
 WITH grid AS (

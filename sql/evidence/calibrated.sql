@@ -1,6 +1,6 @@
 -- name: evidence/calibrated
 -- description: Calibrated evidence z in [0, 1] and its bin for every technique, model and query
--- description: (SPEC 3): `minmax` z = clip((s - min) / (max - min), 0, 1) with the model's training
+-- description: (docs/methods.md §3): `minmax` z = clip((s - min) / (max - min), 0, 1) with the model's training
 -- description: min and max (z = 0 when max = min); `raw` z = clip(s, 0, 1). Bin of z:
 -- description: min(floor(z * B), B - 1), so 1.0 falls in the last bin. Reads evidence_values and
 -- description: evidence_calibration.

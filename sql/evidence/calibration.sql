@@ -1,7 +1,7 @@
 -- name: evidence/calibration
 -- description: Per technique and model (a model is trained on the queries evidence_training lists
 -- description: for it): training size, correct (W) and wrong (Y) training queries, the prior
--- description: P(M) = W / (W + Y) (SPEC 3), and the min and max evidence value over the training
+-- description: P(M) = W / (W + Y) (docs/methods.md §3), and the min and max evidence value over the training
 -- description: queries (the `minmax` calibration). Reads the registered views evidence_values
 -- description: (technique, query_id, value, correct) and evidence_training (model, query_id).
 SELECT v.technique,

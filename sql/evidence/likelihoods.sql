@@ -1,5 +1,5 @@
 -- name: evidence/likelihoods
--- description: Per technique, model and bin: likelihoods and posterior (SPEC 3).
+-- description: Per technique, model and bin: likelihoods and posterior (docs/methods.md §3).
 -- description: `bayes`: P(b|M) = (W_b + alpha) / (W + alpha B), P(b|~M) = (Y_b + alpha) / (Y + alpha B);
 -- description: `thesis`: P(b|M) = W_b / X_b, P(b|~M) = Y_b / X_b. Edge rule (here only): a likelihood
 -- description: with a zero denominator (an empty bin under `thesis`; W = 0 or Y = 0 with alpha = 0)

@@ -1,5 +1,5 @@
 -- name: evidence/values
--- description: The evidence value of every technique and query of a dataset (SPEC 3), before
+-- description: The evidence value of every technique and query of a dataset (docs/methods.md §3), before
 -- description: calibration: `top1` = the top-1 score s_t(q); `margin` = top-1 minus top-2 score.
 -- description: Decision: a null top-2 score (a dataset with a single reference) gives margin 0,
 -- description: the same as a tie for first place: the scores do not separate the top match.

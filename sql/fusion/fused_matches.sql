@@ -1,5 +1,5 @@
 -- name: fusion/fused_matches
--- description: Score fusion (SPEC 5) of the techniques selected per query in the registered view
+-- description: Score fusion (docs/methods.md §5) of the techniques selected per query in the registered view
 -- description: fusion_selection(query_id, technique): each selected technique's similarity vector
 -- description: over all refs is min-max normalised, D^ = max((D - min D) / (max D - min D) - eps, eps)
 -- description: (a constant vector becomes eps everywhere); the normalised vectors are summed and the
@@ -16,7 +16,7 @@
 -- description: every fused technique, so fused_score is exact (otherwise a lower bound). Both are true
 -- description: whenever every fused technique stores the query's whole vector.
 -- param: dataset  the dataset id
--- param: eps      the floor of the normalised similarity (SPEC 5: 0.001)
+-- param: eps      the floor of the normalised similarity (docs/methods.md §5: 0.001)
 WITH fu_selection AS (
     SELECT DISTINCT query_id, technique FROM fusion_selection
 ),

@@ -1,5 +1,5 @@
 -- name: fusion/mpf_selection
--- description: Multi-process fusion baseline (SPEC 5): for each held-out fold f of the registered view
+-- description: Multi-process fusion baseline (docs/methods.md §5): for each held-out fold f of the registered view
 -- description: fusion_folds(query_id, fold), the $size techniques of fusion_candidates(technique) with
 -- description: the best accuracy on the training queries (every fold but f); ties -> technique id
 -- description: ascending. Accuracy is compared as counts of correct training queries (the training set

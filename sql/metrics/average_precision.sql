@@ -1,5 +1,5 @@
 -- name: metrics/average_precision
--- description: mAP per technique (SPEC 1): the mean, over queries with non-empty GT, of the average
+-- description: mAP per technique (docs/methods.md §1): the mean, over queries with non-empty GT, of the average
 -- description: precision of the full ranked reference list (similarity desc, ties by ref_id asc):
 -- description: AP(q) = (1 / |GT(q)|) * sum over GT refs g of (GT refs ranked at or above g) / rank(g).
 -- description: Queries with empty GT are left out; a technique with no such query has no row.

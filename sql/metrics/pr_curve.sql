@@ -1,6 +1,6 @@
 -- name: metrics/pr_curve
 -- description: Precision/recall curve per system of the registered view
--- description: system_outcomes(system, query_id, correct, score) (SPEC 1): one point per distinct
+-- description: system_outcomes(system, query_id, correct, score) (docs/methods.md §1): one point per distinct
 -- description: threshold t over the scores, predicted positives = queries with score >= t,
 -- description: precision = TP / predicted positives, recall = TP / base, where base = correct queries
 -- description: (recall_base 'all') or $n_with_gt (recall_base 'queries'); plus the final point

@@ -1,5 +1,5 @@
 -- name: metrics/pr_summary
--- description: Scalar PR metrics per system (SPEC 1), from the registered views system_outcomes and
+-- description: Scalar PR metrics per system (docs/methods.md §1), from the registered views system_outcomes and
 -- description: system_pr_curve (the rows of metrics/pr_curve over the same system_outcomes):
 -- description: accuracy = correct / queries; AUC-PR = trapezoids between consecutive curve points in
 -- description: threshold order (= sklearn.metrics.auc(recall, precision)); PR0 = precision at the highest

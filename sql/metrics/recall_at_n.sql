@@ -1,8 +1,8 @@
 -- name: metrics/recall_at_n
--- description: R@N per technique (SPEC 1): the fraction of ALL queries of the dataset whose best-ranked
+-- description: R@N per technique (docs/methods.md §1): the fraction of ALL queries of the dataset whose best-ranked
 -- description: GT reference is among the top N (first_correct_rank <= N, ties by lowest ref id); a query
 -- description: with empty GT never counts as a hit but stays in the denominator. R@1 = accuracy.
--- description: Decision: the `queries` recall base of SPEC 1 applies to PR recall only; R@N always
+-- description: Decision: the `queries` recall base of docs/methods.md §1 applies to PR recall only; R@N always
 -- description: divides by all queries (the vprbench convention), so R@1 equals accuracy under both.
 -- param: dataset  the dataset id
 -- param: n        the cut-off N (>= 1)

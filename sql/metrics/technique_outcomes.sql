@@ -1,7 +1,7 @@
 -- name: metrics/technique_outcomes
 -- description: The outcomes of each technique of a dataset in the shape of `system_outcomes`
 -- description: (system, query_id, correct, score), so one set of PR statistics serves techniques
--- description: and ensembles alike: system = technique, score = top-1 score s(q) (SPEC 0).
+-- description: and ensembles alike: system = technique, score = top-1 score s(q) (docs/methods.md §0).
 -- param: dataset  the dataset id
 SELECT technique AS system,
        query_id,

@@ -1,5 +1,5 @@
 -- name: outcomes/outcomes
--- description: Per technique and query (SPEC 0): top-1 match m(q) = argmax_r S[q, r] with ties to
+-- description: Per technique and query (docs/methods.md §0): top-1 match m(q) = argmax_r S[q, r] with ties to
 -- description: the lowest ref id, its score, the runner-up score (max over the other refs, so a tie
 -- description: repeats the top-1 score), correct = m(q) in GT(q), and the 1-based rank of the
 -- description: best-ranked GT ref in the order (similarity desc, ref_id asc); null for empty GT.

@@ -1,5 +1,5 @@
 -- name: significance/mcnemar_counts
--- description: Discordant counts of every ordered pair of distinct systems (SPEC 7) over the
+-- description: Discordant counts of every ordered pair of distinct systems (docs/methods.md §7) over the
 -- description: registered view system_outcomes (system, query_id, correct), on the queries both
 -- description: systems answered: n_first_only = N_sf (first right, second wrong), n_second_only =
 -- description: N_fs (the reverse), plus the concordant counts and n_queries for reference.

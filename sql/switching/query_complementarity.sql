@@ -1,5 +1,5 @@
 -- name: switching/query_complementarity
--- description: Query-level complementarity of SPEC 4 for every query and ordered pair (A, B) of
+-- description: Query-level complementarity of docs/methods.md §4 for every query and ordered pair (A, B) of
 -- description: distinct techniques: numerator P(z_A|M_A) P(z_B|M_B) and denominator
 -- description: P(z_A|~M_A) P(z_B|~M_B) at the query's bins. A technique without evidence (NULL
 -- description: likelihoods: an empty bin under `thesis`) contributes a ratio of 1 (factors 1 and 1).

@@ -1,9 +1,9 @@
 -- name: voting/ballots
--- description: The voting profile of a dataset (SPEC 6): voters are the techniques given, candidates
+-- description: The voting profile of a dataset (docs/methods.md §6): voters are the techniques given, candidates
 -- description: the refs on any voter's top-K ballot. One row per (voter, query, candidate) with
 -- description: rank = 0-based position on the voter's ballot (similarity desc, ties lowest ref id),
 -- description: null when the candidate is not on that ballot (it then ranks below every candidate
--- description: on it), and confidence = the voter's SPEC 5 normalised similarity
+-- description: on it), and confidence = the voter's docs/methods.md §5 normalised similarity
 -- description: max((S - min S) / (max S - min S) - 0.001, 0.001) with min/max over the query's full
 -- description: similarity vector, from score_stats (exact under top-K storage too; a constant vector
 -- description: gives 0.001). Top-K storage (ingest --top-k, at least the ballot depth): ballots are

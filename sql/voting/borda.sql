@@ -1,5 +1,5 @@
 -- name: voting/borda
--- description: Borda count (SPEC 6) per query over vote_candidates: rank r on a ballot of depth K earns
+-- description: Borda count (docs/methods.md §6) per query over vote_candidates: rank r on a ballot of depth K earns
 -- description: K - r points; most points wins; ties -> best single rank on any ballot -> highest summed
 -- description: confidence -> lowest ref id.
 WITH ordered AS (

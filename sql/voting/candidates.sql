@@ -1,6 +1,6 @@
 -- name: voting/candidates
 -- description: Per query and candidate, over the registered profile vote_ballots (voting/ballots):
--- description: summed_confidence = sum over ALL voters of their confidence for the candidate (SPEC 6
+-- description: summed_confidence = sum over ALL voters of their confidence for the candidate (docs/methods.md §6
 -- description: "sum over all voters"; confidence is the normalised similarity, which every voter has
 -- description: for every ref, so a voter whose ballot lacks the candidate still contributes it),
 -- description: n_on_ballot = voters ranking it, first_preferences = voters ranking it first,

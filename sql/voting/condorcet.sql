@@ -1,5 +1,5 @@
 -- name: voting/condorcet
--- description: Condorcet with Copeland fallback (SPEC 6) over vote_ballots and vote_candidates.
+-- description: Condorcet with Copeland fallback (docs/methods.md §6) over vote_ballots and vote_candidates.
 -- description: M_ij = voters ranking i above j (a candidate off a ballot ranks below all on it, two
 -- description: candidates off it are not ranked against each other). Writing a_i = voters with i on
 -- description: their ballot and B_ij = voters with both on it and i above j: M_ij = a_i - B_ji, so the

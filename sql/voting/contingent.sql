@@ -1,5 +1,5 @@
 -- name: voting/contingent
--- description: Contingent vote (SPEC 6) over vote_ballots and vote_candidates: a candidate with more
+-- description: Contingent vote (docs/methods.md §6) over vote_ballots and vote_candidates: a candidate with more
 -- description: than half of the first preferences wins; otherwise the two with the most first
 -- description: preferences (ties -> higher summed confidence -> lower ref id) go to a runoff, each
 -- description: ballot counting for whichever of the two it ranks higher (a ballot ranking neither is

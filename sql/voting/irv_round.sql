@@ -1,5 +1,5 @@
 -- name: voting/irv_round
--- description: One round of instant runoff (SPEC 6) for every undecided query at once, over
+-- description: One round of instant runoff (docs/methods.md §6) for every undecided query at once, over
 -- description: vote_irv (voter, query_id, ref_id, rank: the ballot entries of the candidates still
 -- description: standing) and vote_candidates (Borda points of the full ballots, summed confidence).
 -- description: Each ballot counts for its best-ranked standing candidate; a ballot with none is

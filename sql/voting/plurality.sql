@@ -1,5 +1,5 @@
 -- name: voting/plurality
--- description: Plurality (SPEC 6) per query over vote_candidates: most first preferences; ties ->
+-- description: Plurality (docs/methods.md §6) per query over vote_candidates: most first preferences; ties ->
 -- description: highest summed confidence -> lowest ref id.
 WITH ordered AS (
     SELECT query_id, ref_id, summed_confidence,

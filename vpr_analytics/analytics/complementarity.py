@@ -1,4 +1,4 @@
-"""Pairwise complementarity of techniques (SPEC 2, thesis chapter 3), composed from sql/complementarity/.
+"""Pairwise complementarity of techniques (docs/methods.md §2, thesis chapter 3), composed from sql/complementarity/.
 
 Each statistic is one SQL file: the 2x2 table (`pair_contingency`), `complementarity`
 (C_BA = T / M), `mape` ((T + W + X) / Y), `jaccard_overlap` over proposed matches, and
@@ -50,7 +50,7 @@ def _check_techniques(dataset: str, known: list[str], techniques: list[str] | No
 
 
 def pair_table(engine: Engine, dataset: str, techniques: list[str] | None = None) -> pl.DataFrame:
-    """Every ordered pair of distinct techniques of `dataset` with all SPEC 2 pair statistics.
+    """Every ordered pair of distinct techniques of `dataset` with all docs/methods.md §2 pair statistics.
 
     Columns RESULT_COLUMNS; rows sorted by primary, secondary. `techniques` restricts both
     members of a pair to that list (default: every technique of the dataset).
@@ -98,7 +98,7 @@ class Bounds:
 
 
 def bounds(engine: Engine, datasets: list[str], techniques: list[str] | None = None) -> Bounds:
-    """L, Q, U (min, median, max) of C_BA per ordered pair over `datasets` (SPEC 2).
+    """L, Q, U (min, median, max) of C_BA per ordered pair over `datasets` (docs/methods.md §2).
 
     A pair counts only the datasets holding both techniques (n_datasets); datasets where
     C_BA is NaN (the primary never wrong) are left out of the bounds and listed.

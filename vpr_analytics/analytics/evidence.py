@@ -1,4 +1,4 @@
-"""Bayesian evidence of a technique's top-1 match (SPEC 3, thesis chapter 4).
+"""Bayesian evidence of a technique's top-1 match (docs/methods.md §3, thesis chapter 4).
 
 Per technique and *model* (a model is trained on a set of queries: the other folds under
 cross-validation, or the whole dataset), the SQL statistics under sql/evidence/ compute the
@@ -39,7 +39,7 @@ BIN_COLUMNS = [
 
 @dataclass(frozen=True)
 class EvidenceConfig:
-    """The SPEC 3 settings: bins B, likelihood variant, smoothing alpha, calibration, evidence."""
+    """The docs/methods.md §3 settings: bins B, likelihood variant, smoothing alpha, calibration, evidence."""
 
     bins: int = 10
     likelihood: str = "bayes"
@@ -63,7 +63,7 @@ def _choice(flag: str, value: str, allowed: tuple[str, ...]) -> None:
 
 
 def safe_ratio(numerator: pl.Expr, denominator: pl.Expr) -> pl.Expr:
-    """numerator / denominator with the one edge rule of SPEC 3-4 for likelihood ratios.
+    """numerator / denominator with the one edge rule of docs/methods.md §3-4 for likelihood ratios.
 
     x / 0 with x > 0 is +inf; 0 / 0 is 1.0; a null on either side (no evidence) is 1.0.
     Both sides are likelihoods or products of them, so never negative.
@@ -131,7 +131,7 @@ def whole_split(query_ids: pl.Series) -> tuple[pl.DataFrame, pl.DataFrame]:
 
 def fit_evidence(engine: Engine, dataset: str, techniques: list[str], config: EvidenceConfig,
                  training: pl.DataFrame | None = None, test: pl.DataFrame | None = None) -> EvidenceModel:
-    """Fit SPEC 3 per technique and model; `training`/`test` are (model, query_id) frames
+    """Fit docs/methods.md §3 per technique and model; `training`/`test` are (model, query_id) frames
     (default: one model trained on, and deciding, the whole dataset)."""
     config.validate()
     values = evidence_values(engine, dataset, techniques, config.evidence)

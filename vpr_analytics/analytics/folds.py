@@ -1,4 +1,4 @@
-"""k-fold assignment of queries (SPEC 4): contiguous by default, interleaved or seeded random."""
+"""k-fold assignment of queries (docs/methods.md §4): contiguous by default, interleaved or seeded random."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Score fusion and the multi-process fusion (MPF) baseline of SPEC section 5.
+"""Score fusion and the multi-process fusion (MPF) baseline of docs/methods.md §5.
 
 The fusion itself is one SQL statistic, `fusion/fused_matches`, over the `scores` view and a
 registered view `fusion_selection(query_id, technique)`: the techniques to fuse may differ
@@ -28,7 +28,7 @@ from ..errors import VprError
 from .catalog import dataset_query_ids, dataset_techniques
 
 EPS = 0.001
-"""Floor of a normalised similarity, D^ = max((D - min D) / (max D - min D) - eps, eps) (SPEC 5)."""
+"""Floor of a normalised similarity, D^ = max((D - min D) / (max D - min D) - eps, eps) (docs/methods.md §5)."""
 
 SELECTION_VIEW = "fusion_selection"
 FOLDS_VIEW = "fusion_folds"
@@ -62,7 +62,7 @@ def _checked_selection(engine: Engine, dataset: str, selection: pl.DataFrame) ->
 
 
 def fuse_selection(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps: float = EPS) -> pl.DataFrame:
-    """Fuse, for each query, the techniques `selection` names for it (SPEC 5).
+    """Fuse, for each query, the techniques `selection` names for it (docs/methods.md §5).
 
     Returns one row per query of the selection: query_id, fused_ref_id, fused_score
     (max of the summed normalised vectors / number fused), n_fused, correct, match_exact,

@@ -1,4 +1,4 @@
-"""Metrics of SPEC section 1: accuracy, R@N, the PR curve, AUC-PR, PR0, RP100, EP, F1max, mAP.
+"""Metrics of docs/methods.md §1: accuracy, R@N, the PR curve, AUC-PR, PR0, RP100, EP, F1max, mAP.
 
 Every statistic is a SQL file under sql/metrics/. The PR statistics read one shape,
 `system_outcomes(system, query_id, correct, score)`, registered with the engine: an
@@ -122,7 +122,7 @@ def pr_curve_points(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str 
 
 def system_metrics(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str = "all",
                    n_with_gt: int | None = None) -> pl.DataFrame:
-    """Accuracy and the PR metrics of SPEC 1, one row per system (sorted by system).
+    """Accuracy and the PR metrics of docs/methods.md §1, one row per system (sorted by system).
 
     Columns: system, n_queries, n_correct, accuracy, auc_pr, pr0, rp100, ep, f1_max.
     `recall_base="queries"` divides TP by `n_with_gt` (queries with non-empty GT) instead
@@ -191,7 +191,7 @@ def warn_map_bounds(maps: pl.DataFrame, dataset: str) -> None:
 
 def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | None = None,
                       recall_base: str = "all", ns: Sequence[int] = DEFAULT_NS) -> pl.DataFrame:
-    """One row per technique of `dataset` (sorted): the metrics of SPEC 1.
+    """One row per technique of `dataset` (sorted): the metrics of docs/methods.md §1.
 
     Columns technique, n_queries, accuracy, then r_at_N for each N in `ns` other than 1
     (R@1 is the accuracy), auc_pr, pr0, rp100, ep, f1_max, map. With the default `ns` these

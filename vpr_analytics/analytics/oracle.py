@@ -1,4 +1,4 @@
-"""k-way oracle subsets (SPEC 2, beyond the thesis): accuracy of the union of k techniques' correct sets.
+"""k-way oracle subsets (docs/methods.md §2, beyond the thesis): accuracy of the union of k techniques' correct sets.
 
 The queries x techniques outcome matrix comes from SQL (complementarity/oracle_matrix); each
 technique's column is packed into a bitset (numpy.packbits), so the union of a subset is a

@@ -1,4 +1,4 @@
-"""Significance of a difference between two systems on the same queries (SPEC 7, thesis eq. 6.11).
+"""Significance of a difference between two systems on the same queries (docs/methods.md §7, thesis eq. 6.11).
 
 `Z = (N_sf - N_fs) / sqrt(N_sf + N_fs)`, signed (positive: the first system is better), with
 the exact two-sided binomial p-value of N_sf successes in N_sf + N_fs trials at 0.5. Works
@@ -22,7 +22,7 @@ INPUT_VIEW = "system_outcomes"
 
 
 def mcnemar_z(n_first_only: np.ndarray | int, n_second_only: np.ndarray | int) -> np.ndarray:
-    """Signed Z of SPEC 7, element-wise. Edge rule (the only one): Z = 0 when both counts are 0."""
+    """Signed Z of docs/methods.md §7, element-wise. Edge rule (the only one): Z = 0 when both counts are 0."""
     sf = np.asarray(n_first_only, dtype=np.float64)
     fs = np.asarray(n_second_only, dtype=np.float64)
     total = sf + fs
@@ -40,7 +40,7 @@ def binomial_p(n_first_only: int, n_second_only: int) -> float:
 
 
 def mcnemar_from_counts(n_first_only: int, n_second_only: int) -> dict[str, Any]:
-    """The SPEC 7 record from the two discordant counts."""
+    """The docs/methods.md §7 record from the two discordant counts."""
     z = float(mcnemar_z(n_first_only, n_second_only))
     return {
         "n_first_only": int(n_first_only),
@@ -106,7 +106,7 @@ def pair_counts(engine: Engine, outcomes: pl.DataFrame, systems: list[str] | Non
 
 
 def mcnemar_pairs(engine: Engine, outcomes: pl.DataFrame, systems: list[str] | None = None) -> pl.DataFrame:
-    """SPEC 7 for every ordered pair of distinct systems of a long frame (system, query_id, correct).
+    """docs/methods.md §7 for every ordered pair of distinct systems of a long frame (system, query_id, correct).
 
     Pairs are compared on the queries both systems answered. Rows follow `systems` (default:
     sorted names), first-major; columns first, second, n_first_only, n_second_only, z,

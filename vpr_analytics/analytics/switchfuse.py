@@ -1,4 +1,4 @@
-"""SwitchFuse (SPEC 5): each unit picks one technique per query by SwitchHit, the picks are fused.
+"""SwitchFuse (docs/methods.md §5): each unit picks one technique per query by SwitchHit, the picks are fused.
 
 Compared, on the same queries and folds, with SwitchHit on each unit and on the union of the
 units' lists, the MPF baseline (the best `mpf_size` techniques of the training folds fused),

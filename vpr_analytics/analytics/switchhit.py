@@ -1,6 +1,6 @@
-"""SwitchHit (SPEC 4, thesis chapter 4): start with the primary, switch while unsure.
+"""SwitchHit (docs/methods.md §4, thesis chapter 4): start with the primary, switch while unsure.
 
-For a test query: current = primary; accept its match if its posterior (SPEC 3, from a model
+For a test query: current = primary; accept its match if its posterior (docs/methods.md §3, from a model
 trained on the other folds) exceeds theta; otherwise switch to the best untried technique,
 ranked by the query-level complementarity P(C_AB) with A = primary (variant: A = current) or,
 in the `dataset` ranking variant, by the training folds' dataset-level C_BA; repeat; if no
@@ -33,7 +33,7 @@ DECISION_COLUMNS = ["query_id", "fold", "path", "n_switches", "chosen", "top1_re
 
 @dataclass
 class SwitchHitConfig:
-    """Every SPEC 3-4 setting of SwitchHit, defaults as SPEC states them."""
+    """Every docs/methods.md §3-4 setting of SwitchHit, defaults as docs/methods.md states them."""
 
     threshold: float = 0.5
     folds: int = 4
@@ -92,7 +92,7 @@ def check_techniques(techniques: list[str], *, minimum: int = 1) -> list[str]:
 
 
 def prepare(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig) -> Prepared:
-    """Folds, then the SPEC 3 evidence of every technique (each query from the model trained on
+    """Folds, then the docs/methods.md §3 evidence of every technique (each query from the model trained on
     the other folds), then the ranking keys: computed once for any number of runs."""
     config.validate()
     techniques = check_techniques(techniques)
@@ -230,7 +230,7 @@ def decide(prepared: Prepared, runs: pl.DataFrame, config: SwitchHitConfig) -> p
 def switchhit_decisions(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig) -> pl.DataFrame:
     """SwitchHit over the ordered `techniques` (first = primary): one row per query with
     query_id, fold, path (list[str]), n_switches, chosen, top1_ref_id, posterior, correct,
-    techniques_run (SPEC 4). A single technique is allowed here and equals that technique."""
+    techniques_run (docs/methods.md §4). A single technique is allowed here and equals that technique."""
     techniques = check_techniques(techniques)
     prepared = prepare(engine, dataset, techniques, config)
     return decide(prepared, runs_frame([techniques]), config).drop("run")

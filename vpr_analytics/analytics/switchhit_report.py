@@ -83,7 +83,7 @@ def _scored(decisions: pl.DataFrame, members: pl.DataFrame) -> pl.DataFrame:
 
 
 def switchhit_pr_curve(engine: Engine, decisions: pl.DataFrame, members: pl.DataFrame) -> pl.DataFrame:
-    """PR curve points (SPEC 1) of SwitchHit (posterior as score) and of each member."""
+    """PR curve points (docs/methods.md §1) of SwitchHit (posterior as score) and of each member."""
     from .metrics import pr_curve_points
 
     return pr_curve_points(engine, _scored(decisions, members))

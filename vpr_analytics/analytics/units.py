@@ -1,4 +1,4 @@
-"""SwitchFuse units (SPEC 5): named, ordered technique lists read from a TOML file.
+"""SwitchFuse units (docs/methods.md §5): named, ordered technique lists read from a TOML file.
 
 The file holds one table, `[units]`, with one key per unit:
 
@@ -19,10 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import VprError
-from ..paths import PACKAGE_DIR
+from ..paths import resource_path
 from ..slug import slugify
 
-DEFAULT_UNITS_FILE = PACKAGE_DIR / "fusion_units.toml"
+DEFAULT_UNITS_FILE = resource_path("vpr_analytics", "fusion_units.toml")
 _UNIT_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 _TOML_POSITION = re.compile(r"\(at line (\d+), column (\d+)\)")
 RESERVED_NAMES = frozenset({"union", "query_id", "fold", "fused_ref_id", "fused_score", "correct", "n_fused", "status",

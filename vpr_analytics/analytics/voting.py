@@ -1,4 +1,4 @@
-"""Universal voting schemes over technique ballots (SPEC 6), set-based for all queries at once.
+"""Universal voting schemes over technique ballots (docs/methods.md §6), set-based for all queries at once.
 
 Voters are techniques, candidates reference ids. `voting/ballots` builds the profile (each
 voter's top-K ballot plus its confidence for every candidate), registered as `vote_ballots`;
@@ -154,7 +154,7 @@ def ground_truth_pairs(engine: Engine, dataset: str) -> pl.DataFrame:
 
 
 def with_outcome(winners: pl.DataFrame, gt: pl.DataFrame, scheme: str, n_voters: int) -> pl.DataFrame:
-    """Decision rows: score = summed confidence / voters (SPEC 6), correct = winner in GT(q)."""
+    """Decision rows: score = summed confidence / voters (docs/methods.md §6), correct = winner in GT(q)."""
     hits = gt.select(pl.col("query_id").cast(pl.Int32), pl.col("ref_id").cast(pl.Int32).alias("winner_ref_id"),
                      pl.lit(True).alias("correct"))
     return winners.join(hits, on=["query_id", "winner_ref_id"], how="left").select(
@@ -214,7 +214,7 @@ def vote_summary(engine: Engine, decisions: pl.DataFrame, *, n_voters: int, top_
 
 
 def vote_significance(engine: Engine, decisions: pl.DataFrame) -> pl.DataFrame:
-    """McNemar Z and exact p (SPEC 7) for every ordered pair of schemes."""
+    """McNemar Z and exact p (docs/methods.md §7) for every ordered pair of schemes."""
     from .significance import mcnemar_pairs
 
     schemes = decisions["scheme"].unique(maintain_order=True).to_list()

@@ -1,4 +1,4 @@
-"""Voting beyond the thesis (SPEC 6): voter weights and scheme choice from k-fold training folds.
+"""Voting beyond the thesis (docs/methods.md §6): voter weights and scheme choice from k-fold training folds.
 
 Each query is decided with what its training folds (every other fold) say: a voter's weight
 is the number of training queries it gets right (its training accuracy times the training

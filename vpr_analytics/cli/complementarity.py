@@ -1,4 +1,4 @@
-"""`vpr complementarity` (SPEC 2 pair table), `vpr complementarity bounds` and `vpr oracle`."""
+"""`vpr complementarity` (docs/methods.md §2 pair table), `vpr complementarity bounds` and `vpr oracle`."""
 
 from __future__ import annotations
 

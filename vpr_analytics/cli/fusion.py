@@ -1,4 +1,4 @@
-"""`vpr fuse` (score fusion of a fixed set) and `vpr switchfuse` (SPEC 5)."""
+"""`vpr fuse` (score fusion of a fixed set) and `vpr switchfuse` (docs/methods.md §5)."""
 
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def _metrics_quietly(engine: Engine, outcomes: pl.DataFrame) -> pl.DataFrame:
 @format_option
 @pass_ctx
 def fuse_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: str) -> None:
-    """Fuse a fixed set of techniques for every query: normalise, sum, argmax (SPEC 5)."""
+    """Fuse a fixed set of techniques for every query: normalise, sum, argmax (docs/methods.md §5)."""
     ds = require_dataset(ctx, dataset)
     chosen = require_techniques(ctx, ds, techniques)
     if not techniques:
@@ -85,7 +85,7 @@ def switchfuse_command(ctx: Context, dataset: str, units_file: Path | None, thre
                        bins: int, likelihood: str, alpha: float, calibration: str, evidence: str, fold_order: str,
                        seed: int, ranking: str, reference: str, unit_order: str, mpf_size: int, decisions: bool,
                        rescue: bool, list_queries: bool, fmt: str) -> None:
-    """SwitchFuse: each unit picks a technique per query by SwitchHit; the picks are fused (SPEC 5).
+    """SwitchFuse: each unit picks a technique per query by SwitchHit; the picks are fused (docs/methods.md §5).
 
     Prints one row per system: switchfuse, switchhit_<unit>, switchhit_union, mpf, fuse_all
     and each technique of the units. Results are written to the lake's switchfuse_* tables.

@@ -25,7 +25,7 @@ PathArg = click.Path(path_type=Path)
 
 @click.group("ingest")
 def ingest_group() -> None:
-    """Turn precomputed results, descriptors or images into lake tables."""
+    """Turn precomputed results, descriptors, images or the embedded sample into lake tables."""
 
 
 def gt_options(f):  # type: ignore[no-untyped-def]
@@ -72,14 +72,33 @@ def report(rep: IngestReport) -> None:
 @click.option("--dataset", "-d", required=True, help="Dataset folder name (matched by slug: SPEDTEST = spedtest).")
 @click.option("--technique", "-t", "techniques", multiple=True,
               help="Technique folder to load (repeatable; default: every technique found).")
+@click.option("--replace-dataset", is_flag=True,
+              help="Replace everything the lake holds for the dataset (the default when no technique is named).")
 @top_k_option
 @pass_ctx
-def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[str, ...], top_k: int | None) -> None:
+def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[str, ...], replace_dataset: bool,
+                     top_k: int | None) -> None:
     """Ingest a VPR-Bench tree: ROOT/datasets/NAME GT and ROOT/precomputed_matches/NAME/*."""
     from ..ingest.vprbench import ingest_vprbench
 
     check_top_k(top_k)
-    report(ingest_vprbench(ctx.lake, root, dataset, list(techniques) or None, wait=not ctx.no_wait, top_k=top_k))
+    report(ingest_vprbench(ctx.lake, root, dataset, list(techniques) or None, replace_dataset=replace_dataset or None,
+                           wait=not ctx.no_wait, top_k=top_k))
+
+
+@ingest_group.command("sample")
+@top_k_option
+@pass_ctx
+def sample_command(ctx: Context, top_k: int | None) -> None:
+    """Ingest the embedded sample: VPR-Bench's Corridor matrices of 10 techniques, as dataset corridor.
+
+    Needs no download: the package ships it (MIT licence, citations in vpr_analytics/sample/).
+    The lake gets the same scores and outcomes as `vpr ingest vprbench ROOT --dataset corridor`.
+    """
+    from ..ingest.sample import ingest_sample
+
+    check_top_k(top_k)
+    report(ingest_sample(ctx.lake, wait=not ctx.no_wait, top_k=top_k))
 
 
 @ingest_group.command("matrix")

@@ -1,4 +1,4 @@
-"""`vpr metrics` (per-technique metrics of SPEC section 1) and `vpr pr-curve` (the curve's points)."""
+"""`vpr metrics` (per-technique metrics of docs/methods.md §1) and `vpr pr-curve` (the curve's points)."""
 
 from __future__ import annotations
 

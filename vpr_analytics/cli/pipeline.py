@@ -29,7 +29,7 @@ from ..lake import Lake
 from ..slug import slugify
 from .common import Context, note, pass_ctx
 
-THESIS_COMBINATION = ["netvlad", "amosnet", "cohog"]  # one of the thesis's Corridor combinations (SPEC 4)
+THESIS_COMBINATION = ["netvlad", "amosnet", "cohog"]  # one of the thesis's Corridor combinations (docs/methods.md §4)
 ORACLE_SIZES = (1, 2, 3, 4)
 
 

@@ -1,4 +1,4 @@
-"""`vpr mcnemar`: SPEC 7 significance of the difference of every ordered pair of techniques."""
+"""`vpr mcnemar`: docs/methods.md §7 significance of the difference of every ordered pair of techniques."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`vpr evidence` (SPEC 3 per-bin table) and `vpr switchhit` (SPEC 4)."""
+"""`vpr evidence` (docs/methods.md §3 per-bin table) and `vpr switchhit` (docs/methods.md §4)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ from .common import (
 
 
 def evidence_options(f: Any) -> Any:
-    """The SPEC 3 flags shared by both commands (defaults as SPEC states them)."""
+    """The docs/methods.md §3 flags shared by both commands (defaults as docs/methods.md states them)."""
     for opt in reversed([
         click.option("--bins", type=int, default=10, show_default=True, help="Number of equal bins B of z."),
         click.option("--likelihood", type=click.Choice(LIKELIHOODS), default="bayes", show_default=True,
@@ -61,7 +61,7 @@ def evidence_options(f: Any) -> Any:
 def evidence_command(ctx: Context, dataset: str, technique: str, bins: int, likelihood: str, alpha: float,
                      calibration: str, evidence: str, fold_order: str, seed: int, folds: int | None,
                      fold: int | None, fmt: str) -> None:
-    """Per-bin evidence of one technique (SPEC 3): counts, prior, likelihoods, posterior, Bayes factor."""
+    """Per-bin evidence of one technique (docs/methods.md §3): counts, prior, likelihoods, posterior, Bayes factor."""
     ds = require_dataset(ctx, dataset)
     techs = require_techniques(ctx, ds, [technique])
     if len(techs) != 1:
@@ -98,7 +98,7 @@ def switchhit_command(ctx: Context, dataset: str, techniques: str | None, thresh
                       likelihood: str, alpha: float, calibration: str, evidence: str, fold_order: str, seed: int,
                       ranking: str, reference: str, order: str, show_decisions: bool, compare: bool, pr_curve: bool,
                       combo_size: int | None, save: bool, fmt: str) -> None:
-    """SwitchHit (SPEC 4): primary first, switch while the posterior is <= theta."""
+    """SwitchHit (docs/methods.md §4): primary first, switch while the posterior is <= theta."""
     ds = require_dataset(ctx, dataset)
     config = SwitchHitConfig(threshold=threshold, folds=folds, fold_order=fold_order, seed=seed, bins=bins,
                              likelihood=likelihood, alpha=alpha, calibration=calibration, evidence=evidence,

@@ -1,4 +1,4 @@
-"""`vpr vote`: universal voting schemes over technique ballots (SPEC 6)."""
+"""`vpr vote`: universal voting schemes over technique ballots (docs/methods.md §6)."""
 
 from __future__ import annotations
 

@@ -16,9 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import VprError
+from ..paths import resource_path
 from ..slug import slugify
 
-PACKAGE_REGISTRY = Path(__file__).with_name("registry.toml")
+PACKAGE_REGISTRY = resource_path("vpr_analytics.datasets", "registry.toml")
 ENV_VAR = "VPR_REGISTRY"
 GT_RULES = ("vprbench_npy", "file", "tolerance")
 SORTS = ("digits", "name")

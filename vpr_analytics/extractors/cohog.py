@@ -1,4 +1,4 @@
-"""CoHOG (Zaffar et al., RA-L 2020) as VPR-Bench runs it, exactly per SPEC 9.
+"""CoHOG (Zaffar et al., RA-L 2020) as VPR-Bench runs it, exactly per docs/methods.md §9.
 
 Descriptor of an image (flat float32): its 961 region descriptors (31 x 31 blocks of
 2 x 2 cells, 32 values each, row-major) followed by the 961 region goodness weights.

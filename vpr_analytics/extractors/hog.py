@@ -1,4 +1,4 @@
-"""HOG: one histogram-of-oriented-gradients descriptor per image, cosine similarity (SPEC 9).
+"""HOG: one histogram-of-oriented-gradients descriptor per image, cosine similarity (docs/methods.md §9).
 
 Preset `thesis` (default): the thesis text, on scikit-image's HOG: grey image resized to
 512 x 512, cells 16 x 16, blocks of 2 x 2 cells (32 x 32 pixels), 9 orientation bins,

@@ -83,7 +83,8 @@ def build_corridor_lake(lake: Lake, vprbench_root: Path, *, progress: bool = Fal
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lake", type=Path, default=None, help="lake folder (default: a temporary one)")
-    parser.add_argument("--vprbench", type=Path, default=Path("../shared/datasets/vpr-bench"))
+    parser.add_argument("--vprbench", type=Path, required=True, metavar="ROOT",
+                        help="a VPR-Bench tree (datasets/corridor with its images, precomputed_matches/corridor)")
     args = parser.parse_args()
     root = args.lake or Path(tempfile.mkdtemp(prefix="corridor-check-")) / "lake"
     build_corridor_lake(Lake(root), args.vprbench, progress=True)

@@ -1,4 +1,4 @@
-"""SAD: patch-normalised sum of absolute differences of downsampled grey images (SPEC 9).
+"""SAD: patch-normalised sum of absolute differences of downsampled grey images (docs/methods.md §9).
 
 The low-resolution baseline of the Corridor and SeqSLAM papers: grey, resized to
 `width` x `height` (64 x 32 by default; a per-dataset setting in the registry), each

@@ -1,6 +1,6 @@
 """Ingest of a VPR-Bench tree: GT and every technique's precomputed similarity matrix.
 
-Layout (SPEC 8): `ROOT/datasets/NAME/ground_truth_new.npy` and
+Layout (docs/methods.md §8): `ROOT/datasets/NAME/ground_truth_new.npy` and
 `ROOT/precomputed_matches/NAME/<technique>/precomputed_data_corrected.npy`, both Python-2
 pickled object arrays, read with the restricted unpickler of `safe_pickle`.
 """
@@ -94,6 +94,18 @@ def top1_disagreements(sim: np.ndarray, stored_top1: np.ndarray) -> int:
     return int((stored_top1 != argmax).sum())
 
 
+def stored_id_notes(technique: str, sim: np.ndarray, top1: np.ndarray, query_ids: np.ndarray) -> list[str]:
+    """What ingest says when the ids a VPR-Bench file stores disagree with its matrix."""
+    notes = []
+    if not np.array_equal(query_ids, np.arange(sim.shape[0])):
+        notes.append(f"{technique}: stored query ids are not 0..Q-1 in order; rows are taken as queries 0..Q-1")
+    bad = top1_disagreements(sim, top1)
+    if bad:
+        notes.append(f"{technique}: stored top-1 ids disagree with the matrix argmax on {bad} of "
+                     f"{sim.shape[0]} queries (outcomes follow the matrix)")
+    return notes
+
+
 def ingest_vprbench(
     lake: Lake,
     root: Path | str,
@@ -134,12 +146,7 @@ def ingest_vprbench(
     matrices = []
     for tid in chosen:
         matrix, top1, query_ids = read_precomputed(available[tid] / MATCHES_FILE, tid)
-        if not np.array_equal(query_ids, np.arange(matrix.similarity.shape[0])):
-            notes.append(f"{tid}: stored query ids are not 0..Q-1 in order; rows are taken as queries 0..Q-1")
-        bad = top1_disagreements(matrix.similarity, top1)
-        if bad:
-            notes.append(f"{tid}: stored top-1 ids disagree with the matrix argmax on {bad} of "
-                         f"{matrix.similarity.shape[0]} queries (outcomes follow the matrix)")
+        notes += stored_id_notes(tid, matrix.similarity, top1, query_ids)
         matrices.append(matrix)
     widths = {m.technique: m.similarity.shape[1] for m in matrices}
     if len(set(widths.values())) > 1:

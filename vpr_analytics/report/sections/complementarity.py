@@ -12,7 +12,7 @@ from ..items import Entry
 
 SECTION = ("complementarity", "Complementarity",
            "C_BA = T / (T + F): the share of the queries the primary A gets wrong that the secondary B gets "
-           "right (SPEC 2). MAPE is the accuracy of an oracle choosing whichever of A, B is right.")
+           "right (docs/methods.md §2). MAPE is the accuracy of an oracle choosing whichever of A, B is right.")
 
 
 def _pairs(data: ReportData, ds: str) -> pl.DataFrame | None:

@@ -15,7 +15,7 @@ from ..items import Entry
 
 SECTION = ("switchfuse", "SwitchFuse",
            "Each unit picks one technique per query with SwitchHit; the picks are fused by summing min-max "
-           "normalised similarities (SPEC 5). Compared with SwitchHit, MPF (best 3 of the training folds fused), "
+           "normalised similarities (docs/methods.md §5). Compared with SwitchHit, MPF (best 3 of the training folds fused), "
            "fusing all the units' techniques, and each technique alone.")
 ENSEMBLES = ("switchfuse", "mpf", "fuse_all", "switchhit_union")
 OUTCOMES_TABLE = "switchfuse_outcomes"  # per system and query, when the analysis stores it

@@ -12,7 +12,7 @@ from ..items import Entry
 
 SECTION = ("voting", "Voting",
            "Techniques vote for references with their top-K ballots under plurality, Borda, Condorcet (Copeland "
-           "fallback), contingent vote and instant runoff (SPEC 6), plus weighted and adaptive variants.")
+           "fallback), contingent vote and instant runoff (docs/methods.md §6), plus weighted and adaptive variants.")
 MAX_RUNS = 2  # voter sets shown per dataset
 
 
