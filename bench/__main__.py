@@ -12,11 +12,12 @@ import sys
 import time
 import traceback
 
-from . import cases_analytics, cases_core, cases_scale, cases_voting
+from . import cases_analytics, cases_cli, cases_core, cases_scale, cases_voting
 from .data import cleanup
 from .harness import QUICK, machine, print_rows, verdict, write_results
 
 CASES = [
+    cases_cli.bench_cli_startup,
     cases_core.bench_ingest,
     cases_core.bench_ingest_memory,
     cases_core.bench_outcomes,

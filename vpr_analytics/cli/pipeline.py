@@ -1,8 +1,11 @@
-"""`vpr pipeline`: from a dataset name to its report (what `make report DATASET=NAME` runs).
+"""`vpr pipeline`: from a dataset name to its report (what `make report [DATASET=NAME]` runs).
 
-1. data: reuse the dataset when the lake has it (unless --reingest); else ingest VPR-Bench
-   precomputed matches when --data-dir is a VPR-Bench tree that has them, else the registry's
-   image folders (fetched first when missing and downloadable) with the default techniques;
+1. data: `--sample` ingests the embedded sample (VPR-Bench's Corridor, 10 techniques);
+   otherwise VPR-Bench precomputed matches when --data-dir is a VPR-Bench tree that has
+   the dataset, else the registry's image folders (fetched first when missing and
+   downloadable) with the default techniques. A dataset the lake already holds is reused
+   only when it came from the same source and has every technique asked for; if not, the
+   pipeline stops and says what the lake holds (--reingest replaces it);
 2. every analysis, each by its own `vpr` command run in this process (so each writes its
    result tables exactly as when run by hand): metrics, complementarity, mcnemar, oracle
    subsets, SwitchHit on a default combination, SwitchFuse (when the units' techniques
@@ -25,6 +28,7 @@ import click
 
 from ..engine import Engine
 from ..errors import VprError
+from ..ingest.provenance import Provenance, lake_provenance, mismatch
 from ..lake import Lake
 from ..slug import slugify
 from .common import Context, note, pass_ctx
@@ -53,11 +57,13 @@ def run_vpr(lake_root: Path, argv: list[str], *, quiet: bool = True) -> str:
 def command_exists(path: list[str]) -> bool:
     from .main import cli
 
-    group: click.Command | None = cli
+    command: click.Command | None = cli
     for name in path:
-        if not isinstance(group, click.Group) or name not in group.commands:
+        if not isinstance(command, click.Group):
             return False
-        group = group.commands[name]
+        command = command.get_command(click.Context(command), name)
+        if command is None:
+            return False
     return True
 
 
@@ -72,12 +78,44 @@ def vprbench_folder(data_dir: Path, dataset: str) -> str | None:
     return None
 
 
-def ingest_step(lake_root: Path, name: str, data_dir: Path, techniques: list[str]) -> Step:
-    """How to bring the dataset into the lake (fetching its images first when needed)."""
+def requested_source(name: str, data_dir: Path, techniques: list[str], sample: bool) -> Provenance | None:
+    """What this run would ingest (None when the data is not here: it would have to be fetched)."""
+    if sample:
+        from ..ingest.sample import SAMPLE_SOURCE, sample_techniques
+
+        return Provenance("sample", SAMPLE_SOURCE, tuple(techniques or sample_techniques()))
     ds = slugify(name, "dataset")
     folder = vprbench_folder(data_dir, ds)
     if folder is not None:
-        return Step("ingest vprbench", ["ingest", "vprbench", str(data_dir), "--dataset", folder,
+        from ..ingest.vprbench import technique_folders
+
+        found = sorted(technique_folders(data_dir / "precomputed_matches" / folder))
+        return Provenance("vprbench", str(data_dir), tuple(techniques or found))
+    from ..datasets.registry import load_registry
+    from ..extractors import DEFAULT_TECHNIQUES
+
+    registry = load_registry()
+    entry = registry.get(name) or registry.get(ds)
+    if entry is None:
+        return None
+    try:
+        root = entry.locate(data_dir)
+    except VprError:
+        return None
+    return Provenance("images", str(root), tuple(techniques or DEFAULT_TECHNIQUES))
+
+
+def ingest_step(lake_root: Path, name: str, data_dir: Path, techniques: list[str], *, sample: bool = False,
+                replace: bool = False) -> Step:
+    """How to bring the dataset into the lake (fetching its images first when needed); `replace`
+    replaces everything the lake holds for it (the sample always does)."""
+    if sample:
+        return Step("ingest sample", ["ingest", "sample"])
+    ds = slugify(name, "dataset")
+    folder = vprbench_folder(data_dir, ds)
+    replacing = ["--replace-dataset"] if replace else []
+    if folder is not None:
+        return Step("ingest vprbench", ["ingest", "vprbench", str(data_dir), "--dataset", folder, *replacing,
                                         *[a for t in techniques for a in ("--technique", t)]])
     if not command_exists(["ingest", "images"]):
         raise VprError(f"dataset {name} is not in lake {lake_root} and this installation cannot ingest images "
@@ -101,7 +139,35 @@ def ingest_step(lake_root: Path, name: str, data_dir: Path, techniques: list[str
                 f"and fetching it failed ({failed}). Download it by hand from {' or '.join(archives)}, unpack it into "
                 f"{data_dir / entry.folders[0]}, or pass --data-dir DIR where it is.") from None
     extra = ["--techniques", ",".join(techniques)] if techniques else []
-    return Step("ingest images", ["ingest", "images", "--dataset", entry.name, "--data-dir", str(data_dir), *extra])
+    return Step("ingest images", ["ingest", "images", "--dataset", entry.name, "--data-dir", str(data_dir), *replacing,
+                                  *extra])
+
+
+def bring_in(lake_root: Path, name: str, data_dir: Path, wanted: list[str], *, sample: bool, reingest: bool,
+             echo: Callable[[str], None]) -> None:
+    """Ingest the dataset, or reuse the lake's copy when it is what this run asks for (see the module doc)."""
+    ds = slugify(name, "dataset")
+    lake = Lake(lake_root)
+    have = None
+    if ds in lake.partition_values("datasets", "dataset"):
+        with Engine(lake_root) as engine:
+            have = lake_provenance(engine, ds)
+    if have is None or reingest:
+        run_steps(lake_root, [ingest_step(lake_root, name, data_dir, wanted, sample=sample, replace=have is not None)],
+                  echo)
+        return
+    want = requested_source(name, data_dir, wanted, sample)
+    if want is None:
+        note(f"lake {lake_root} already has dataset {ds} from {have.describe()}: reusing it ({name} is not under "
+             f"{data_dir} to compare with; pass --reingest to ingest again)")
+        return
+    why = mismatch(have, want)
+    if why is not None:
+        raise VprError(f"lake {lake_root} already has dataset {ds} from {have.describe()}, but this run asks for "
+                       f"{want.describe()}: {why}. Pass --reingest (make report ... REINGEST=1) to replace it, or "
+                       f"--lake DIR to keep both")
+    note(f"lake {lake_root} already has dataset {ds} from {have.describe()}: reusing it (pass --reingest to "
+         "ingest again)")
 
 
 def default_combination(lake_root: Path, dataset: str, techniques: list[str]) -> list[str]:
@@ -166,7 +232,10 @@ def run_analyses(lake_root: Path, dataset: str, techniques: list[str] | None = N
 
 
 @click.command("pipeline")
-@click.option("--dataset", "-d", "name", required=True, help="Dataset name (lake id, VPR-Bench or registry name).")
+@click.option("--dataset", "-d", "name", default=None,
+              help="Dataset name (lake id, VPR-Bench or registry name); not needed with --sample.")
+@click.option("--sample", is_flag=True,
+              help="Use the embedded sample (VPR-Bench's Corridor, 10 techniques): no download, works offline.")
 @click.option("--data-dir", type=click.Path(path_type=Path), default=Path("data/raw"), show_default=True,
               help="Where the dataset's files are (a VPR-Bench tree, or the registry's image folders).")
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="Report file (default: reports/NAME.html).")
@@ -174,24 +243,30 @@ def run_analyses(lake_root: Path, dataset: str, techniques: list[str] | None = N
               help="Comma-separated techniques to ingest and analyse (default: the ingest's defaults / all).")
 @click.option("--switchhit", "switchhit", default=None,
               help="SwitchHit's ordered list A,B,C (default: netvlad,amosnet,cohog if present, else the 3 most accurate).")
-@click.option("--reingest", is_flag=True, help="Ingest again even when the lake has the dataset.")
+@click.option("--reingest", is_flag=True,
+              help="Ingest again, replacing what the lake holds for the dataset (needed when it came from elsewhere).")
 @pass_ctx
-def pipeline_command(ctx: Context, name: str, data_dir: Path, out: Path | None, techniques: str | None,
-                     switchhit: str | None, reingest: bool) -> None:
-    """Fetch (if needed), ingest, run every analysis and write the report of one dataset.
+def pipeline_command(ctx: Context, name: str | None, sample: bool, data_dir: Path, out: Path | None,
+                     techniques: str | None, switchhit: str | None, reingest: bool) -> None:
+    """Ingest (the embedded sample, a VPR-Bench tree or images), run every analysis and write the report of one dataset.
 
-    Example: vpr pipeline --dataset corridor --data-dir ../shared/datasets/vpr-bench --out reports/corridor.html
+    Examples: vpr pipeline --sample (reports/corridor.html, offline);
+    vpr pipeline --dataset corridor --data-dir VPRBENCH_ROOT --out reports/corridor.html
     """
+    from ..ingest.sample import SAMPLE_DATASET
     from ..report.build import write_report
 
+    if sample:
+        if name is not None and slugify(name, "dataset") != SAMPLE_DATASET:
+            raise VprError(f"--sample is dataset {SAMPLE_DATASET}; drop --dataset {name} or --sample")
+        name = SAMPLE_DATASET
+    if name is None:
+        raise VprError("give --dataset NAME, or --sample for the embedded sample")
     ds = slugify(name, "dataset")
     wanted = [slugify(t.strip(), "technique") for t in (techniques or "").split(",") if t.strip()]
     lake = Lake(ctx.lake_root)
     echo = lambda text: click.echo(text, err=True)  # noqa: E731 - progress goes to stderr
-    if reingest or ds not in lake.partition_values("datasets", "dataset"):
-        run_steps(ctx.lake_root, [ingest_step(ctx.lake_root, name, data_dir, wanted)], echo)
-    else:
-        note(f"lake {ctx.lake_root} already has dataset {ds}: reusing it (pass --reingest to ingest again)")
+    bring_in(ctx.lake_root, name, data_dir, wanted, sample=sample, reingest=reingest, echo=echo)
     known = lake.partition_values("techniques", "technique", dataset=ds)
     if ds not in lake.partition_values("datasets", "dataset"):
         raise VprError(f"ingest did not put dataset {ds} into lake {ctx.lake_root}")

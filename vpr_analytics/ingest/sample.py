@@ -41,6 +41,17 @@ def sample_path() -> Path:
     return SAMPLE_DIR / SAMPLE_FILE
 
 
+def sample_techniques(path: Path | None = None) -> list[str]:
+    """The technique ids of the sample (sorted), reading only its list of folders."""
+    path = path or sample_path()
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            folders = z["folders"].tolist()
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise VprError(f"{path}: cannot read the embedded sample ({exc}); reinstall vpr-analytics") from None
+    return sorted(slugify(f, "technique") for f in folders)
+
+
 def read_sample(path: Path | None = None) -> tuple[GroundTruth, list[TechniqueMatrix], list[str]]:
     """The sample's GT, one TechniqueMatrix per technique (sorted by id) and ingest's notes."""
     path = path or sample_path()
