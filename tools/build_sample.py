@@ -69,7 +69,7 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(array), allow_pickle=False)
+            np.lib.format.write_array(buf, np.asarray(array, order="C"), allow_pickle=False)
             zf.writestr(info, buf.getvalue(), compresslevel=9)
     return out.getvalue()
 

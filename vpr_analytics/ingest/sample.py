@@ -65,6 +65,8 @@ def read_sample(path: Path | None = None) -> tuple[GroundTruth, list[TechniqueMa
         raise VprError(f"{path}: cannot read the embedded sample ({exc}); reinstall vpr-analytics") from None
     sim = a["similarity"]
     n_tech = len(a["folders"])
+    if a["n_queries"].shape != () or a["n_refs"].shape != ():
+        raise VprError(f"{path}: n_queries and n_refs must be scalars")
     if sim.ndim != 3 or sim.shape[0] != n_tech or sim.dtype != np.float32:
         raise VprError(f"{path}: similarity must be float32 of shape (techniques, Q, R), got {sim.dtype} {sim.shape}")
     gt = GroundTruth.from_pairs(a["gt_query_id"], a["gt_ref_id"], int(a["n_queries"]), int(a["n_refs"]),

@@ -1,0 +1,1 @@
+"""Analyses over the lake: each returns tidy polars frames; display lives elsewhere."""

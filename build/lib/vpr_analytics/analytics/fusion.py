@@ -1,0 +1,151 @@
+"""Score fusion and the multi-process fusion (MPF) baseline of docs/methods.md §5.
+
+The fusion itself is one SQL statistic, `fusion/fused_matches`, over the `scores` view and a
+registered view `fusion_selection(query_id, technique)`: the techniques to fuse may differ
+per query, so the same SQL serves a fixed set ("fuse all", `vpr fuse`), MPF (a set per fold)
+and SwitchFuse (a set per query).
+
+Edge rules, all in that SQL file: a constant vector normalises to eps everywhere; each
+normalised value is floored to a multiple of 2^-40 before summing, so sums are exact
+integers whatever order the engine adds them in, and refs with equal sums tie (lowest ref
+id wins). Values closer than that (or than double precision of the vector's range, which
+the min-max normalisation itself cannot separate) count as equal.
+
+Top-K storage (`ingest --top-k K`): min and max come from `score_stats`, so every stored
+normalised value is exact; a ref outside a technique's top-K counts with the lower bound
+eps. Each fused row says whether that mattered: `match_exact` (the fused match, hence
+`correct`, is provably the full-matrix one) and `score_exact` (fused_score is exact, else a
+lower bound). Both are always true when every fused technique stores whole vectors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+
+from ..engine import Engine
+from ..errors import VprError
+from .catalog import dataset_query_ids, dataset_techniques
+
+EPS = 0.001
+"""Floor of a normalised similarity, D^ = max((D - min D) / (max D - min D) - eps, eps) (docs/methods.md §5)."""
+
+SELECTION_VIEW = "fusion_selection"
+FOLDS_VIEW = "fusion_folds"
+CANDIDATES_VIEW = "fusion_candidates"
+RESULT_VIEW = "fusion_result"
+RESCUE_STATUSES = ("rescued", "lost", "kept", "missed")
+
+
+def fixed_selection(query_ids: np.ndarray, techniques: list[str]) -> pl.DataFrame:
+    """The same techniques for every query: a (query_id, technique) frame."""
+    if not techniques:
+        raise VprError("nothing to fuse: no technique given")
+    ids = np.asarray(query_ids, dtype=np.int32)
+    return pl.DataFrame({
+        "query_id": np.repeat(ids, len(techniques)),  # query-major, techniques in order
+        "technique": list(techniques) * ids.size,
+    }, schema={"query_id": pl.Int32, "technique": pl.String})
+
+
+def _checked_selection(engine: Engine, dataset: str, selection: pl.DataFrame) -> pl.DataFrame:
+    missing = {"query_id", "technique"} - set(selection.columns)
+    if missing:
+        raise VprError(f"fusion selection lacks column(s) {sorted(missing)}")
+    sel = selection.select(pl.col("query_id").cast(pl.Int32), pl.col("technique").cast(pl.String)).unique()
+    if sel["technique"].null_count() or sel["query_id"].null_count():
+        raise VprError("fusion selection has null query ids or techniques")
+    unknown = sorted(set(sel["technique"].to_list()) - set(dataset_techniques(engine, dataset)))
+    if unknown:
+        raise VprError(f"cannot fuse technique(s) {unknown}: not in dataset {dataset}")
+    return sel.sort("query_id", "technique")
+
+
+def fuse_selection(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps: float = EPS) -> pl.DataFrame:
+    """Fuse, for each query, the techniques `selection` names for it (docs/methods.md §5).
+
+    Returns one row per query of the selection: query_id, fused_ref_id, fused_score
+    (max of the summed normalised vectors / number fused), n_fused, correct, match_exact,
+    score_exact (see the module docstring: false only under top-K storage).
+    """
+    if not 0 < eps < 0.5:
+        raise VprError(f"eps must be in (0, 0.5), got {eps}")
+    engine.register(SELECTION_VIEW, _checked_selection(engine, dataset, selection))
+    return engine.sql("fusion/fused_matches", dataset=dataset, eps=float(eps))
+
+
+def fuse_fixed(engine: Engine, dataset: str, techniques: list[str], *, eps: float = EPS) -> pl.DataFrame:
+    """Fuse the same techniques for every query of `dataset` (e.g. "fuse all")."""
+    return fuse_selection(engine, dataset, fixed_selection(dataset_query_ids(engine, dataset), techniques), eps=eps)
+
+
+def exactness_note(fused: pl.DataFrame, system: str = "fusion") -> str | None:
+    """One line when some of `fused`'s rows are bounds (top-K storage), else None.
+
+    It bounds the accuracy the full matrices would give: every exact row counts as it is,
+    every other row could go either way.
+    """
+    n_match = int((~fused["match_exact"]).sum())
+    n_score = int((~fused["score_exact"]).sum())
+    if not n_match and not n_score:
+        return None
+    exact_hits = int((fused["match_exact"] & fused["correct"]).sum())
+    n = fused.height
+    return (f"{system}: top-K storage: the fused match of {n_match} of {n} queries is not provably the "
+            f"full-matrix one (refs outside a technique's top-K count as eps), so the full-matrix accuracy "
+            f"lies in [{exact_hits / n:.4f}, {(exact_hits + n_match) / n:.4f}]; fused_score is a lower bound "
+            f"for {n_score}")
+
+
+def mpf_choice(engine: Engine, dataset: str, candidates: list[str], folds: pl.DataFrame, *,
+               size: int = 3) -> pl.DataFrame:
+    """Per held-out fold, the `size` candidates with the best training-fold accuracy.
+
+    `folds` is a (query_id, fold) frame (see analytics.folds.fold_frame). Returns fold,
+    technique, rank (1 = best), train_n_correct, train_n_queries, train_accuracy.
+    """
+    if size < 1:
+        raise VprError(f"--mpf-size must be at least 1, got {size}")
+    if size > len(candidates):
+        raise VprError(f"--mpf-size {size} is more than the {len(candidates)} candidate techniques")
+    engine.register(FOLDS_VIEW, folds.select(pl.col("query_id").cast(pl.Int32), pl.col("fold").cast(pl.Int32)))
+    engine.register(CANDIDATES_VIEW, pl.DataFrame({"technique": sorted(set(candidates))},
+                                                  schema={"technique": pl.String}))
+    return engine.sql("fusion/mpf_selection", dataset=dataset, size=int(size))
+
+
+def mpf_selection(folds: pl.DataFrame, choice: pl.DataFrame) -> pl.DataFrame:
+    """Every query gets the techniques chosen for its fold: a (query_id, technique) frame."""
+    return (folds.select(pl.col("query_id").cast(pl.Int32), pl.col("fold").cast(pl.Int32))
+            .join(choice.select("fold", "technique"), on="fold", how="inner")
+            .select("query_id", "technique").sort("query_id", "technique"))
+
+
+def mpf(engine: Engine, dataset: str, candidates: list[str], folds: pl.DataFrame, *,
+        size: int = 3, eps: float = EPS) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """The MPF baseline: (per-query fused result, per-fold choice)."""
+    choice = mpf_choice(engine, dataset, candidates, folds, size=size)
+    return fuse_selection(engine, dataset, mpf_selection(folds, choice), eps=eps), choice
+
+
+def rescue(engine: Engine, dataset: str, selection: pl.DataFrame, fused: pl.DataFrame) -> pl.DataFrame:
+    """Per query: n_selected, n_selected_correct (alone), fused_correct, status (thesis fig. 5.9).
+
+    status is 'rescued' (every selected technique alone wrong, fusion right), 'lost' (fusion
+    wrong although a selected technique is right), 'kept' (both right) or 'missed'.
+    """
+    engine.register(SELECTION_VIEW, _checked_selection(engine, dataset, selection))
+    engine.register(RESULT_VIEW, fused.select(pl.col("query_id").cast(pl.Int32), pl.col("correct").cast(pl.Boolean)))
+    return engine.sql("fusion/rescue", dataset=dataset)
+
+
+def rescue_counts(per_query: pl.DataFrame) -> pl.DataFrame:
+    """status, n_queries, share for every status (zero counts included), in a fixed order."""
+    total = per_query.height
+    counts = dict(per_query.group_by("status").len().iter_rows())
+    n = [int(counts.get(s, 0)) for s in RESCUE_STATUSES]
+    return pl.DataFrame({
+        "status": list(RESCUE_STATUSES),
+        "n_queries": n,
+        "share": [c / total if total else float("nan") for c in n],
+    }, schema={"status": pl.String, "n_queries": pl.Int64, "share": pl.Float64})

@@ -1,0 +1,196 @@
+"""What SwitchHit's decisions mean: summary per system, comparisons with each member
+(McNemar, AUC-PR/EP with the posterior as score), many combinations at once, lake writes."""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from datetime import UTC, datetime
+
+import numpy as np
+import polars as pl
+from scipy.stats import binom
+
+from ..engine import Engine
+from ..errors import VprError
+from ..lake import Lake
+from ..results import write_result
+from .significance import Z_CRITICAL, mcnemar, mcnemar_z
+from .switchhit import SwitchHitConfig, check_techniques, decide, prepare, runs_frame
+
+SYSTEM = "switchhit"
+SUMMARY_COLUMNS = ["system", "n_correct", "accuracy", "share_chosen"]
+
+
+def member_outcomes(engine: Engine, dataset: str, techniques: list[str]) -> pl.DataFrame:
+    """(system, query_id, correct, score) of each member alone: its top-1 match and score."""
+    frame = engine.query(
+        "SELECT technique AS system, query_id, correct, CAST(top1_score AS DOUBLE) AS score "
+        "FROM outcomes WHERE dataset = $dataset ORDER BY technique, query_id", {"dataset": dataset})
+    return frame.filter(pl.col("system").is_in(techniques))
+
+
+def switchhit_summary(decisions: pl.DataFrame, members: pl.DataFrame, techniques: list[str]) -> pl.DataFrame:
+    """One row per member (input order) and `switchhit`: system, n_correct, accuracy,
+    share_chosen (a member's share of the queries SwitchHit answered with it; the switchhit
+    row's is their total, 1.0)."""
+    n = decisions.height
+    order = pl.DataFrame({"system": techniques, "_pos": list(range(len(techniques)))})
+    alone = members.group_by("system").agg(pl.col("correct").sum().cast(pl.Int64).alias("n_correct"))
+    shares = decisions.group_by("chosen").agg((pl.len() / n).alias("share_chosen"))
+    rows = (order.join(alone, on="system", how="left")
+            .join(shares, left_on="system", right_on="chosen", how="left")
+            .sort("_pos")
+            .select("system", pl.col("n_correct").fill_null(0), (pl.col("n_correct").fill_null(0) / n).alias("accuracy"),
+                    pl.col("share_chosen").fill_null(0.0)))
+    n_sh = int(decisions["correct"].sum())
+    own = pl.DataFrame({"system": [SYSTEM], "n_correct": [n_sh], "accuracy": [n_sh / n], "share_chosen": [1.0]},
+                       schema=rows.schema)
+    return pl.concat([rows, own])
+
+
+def switchhit_comparison(engine: Engine, decisions: pl.DataFrame, members: pl.DataFrame,
+                         techniques: list[str], *, with_metrics: bool = True) -> tuple[pl.DataFrame, str]:
+    """SwitchHit vs each member: McNemar (first = switchhit, second = the member) and, with
+    `with_metrics`, AUC-PR/EP (members with their top-1 score, SwitchHit with its posterior as
+    score); plus the one-line verdict of `verdict`."""
+    long = _scored(decisions, members)
+    if with_metrics:
+        from .metrics import system_metrics
+
+        metrics = system_metrics(engine, long).select("system", "n_correct", "accuracy", "auc_pr", "ep")
+    else:
+        n = decisions.height
+        metrics = long.group_by("system").agg(pl.col("correct").sum().cast(pl.Int64).alias("n_correct")).with_columns(
+            (pl.col("n_correct") / n).alias("accuracy"))
+    sh_correct = decisions.sort("query_id")["correct"].to_numpy()
+    rows = []
+    for t in techniques:
+        m = members.filter(pl.col("system") == t).sort("query_id")["correct"].to_numpy()
+        rows.append({"system": t, **mcnemar(sh_correct, m)})
+    tests = pl.DataFrame(rows, schema={"system": pl.String, "n_first_only": pl.Int64, "n_second_only": pl.Int64,
+                                       "z": pl.Float64, "p_value": pl.Float64, "significant": pl.Boolean})
+    order = pl.DataFrame({"system": [*techniques, SYSTEM], "_pos": list(range(len(techniques) + 1))})
+    table = order.join(metrics, on="system", how="left").join(tests, on="system", how="left").sort("_pos").drop("_pos")
+    return table, verdict(table, techniques)
+
+
+def _scored(decisions: pl.DataFrame, members: pl.DataFrame) -> pl.DataFrame:
+    """(system, query_id, correct, score): members with their top-1 score, SwitchHit with its posterior."""
+    sh = decisions.select(pl.lit(SYSTEM).alias("system"), "query_id", "correct", pl.col("posterior").alias("score"))
+    return pl.concat([members.select(sh.columns).with_columns(pl.col("query_id").cast(sh["query_id"].dtype)), sh])
+
+
+def switchhit_pr_curve(engine: Engine, decisions: pl.DataFrame, members: pl.DataFrame) -> pl.DataFrame:
+    """PR curve points (docs/methods.md §1) of SwitchHit (posterior as score) and of each member."""
+    from .metrics import pr_curve_points
+
+    return pr_curve_points(engine, _scored(decisions, members))
+
+
+def verdict(table: pl.DataFrame, techniques: list[str]) -> str:
+    """'SwitchHit beat its best member X by N queries (Z = .., p = ..)' or 'did not beat ...'."""
+    members = table.filter(pl.col("system").is_in(techniques)).with_columns(
+        pl.col("system").replace_strict({t: i for i, t in enumerate(techniques)}).alias("_pos"))
+    best = members.sort(["n_correct", "_pos"], descending=[True, False]).row(0, named=True)
+    sh = table.filter(pl.col("system") == SYSTEM).row(0, named=True)
+    gain = int(sh["n_correct"]) - int(best["n_correct"])
+    stats = f"Z = {best['z']:.2f}, p = {best['p_value']:.3g}, {'significant' if best['significant'] else 'not significant'}"
+    if gain > 0:
+        return f"SwitchHit beat its best member {best['system']} by {gain} queries ({stats})"
+    if gain == 0:
+        return f"SwitchHit did not beat its best member {best['system']}: tied at {sh['n_correct']} queries ({stats})"
+    return f"SwitchHit did not beat its best member {best['system']}: {-gain} queries fewer ({stats})"
+
+
+def combination_runs(techniques: list[str], size: int) -> list[list[str]]:
+    """Every `size`-combination of `techniques` (input order), each member as primary in turn,
+    the others after it in input order: C(n, size) * size ordered lists."""
+    if size < 2:
+        raise VprError(f"--all-combinations needs a size >= 2, got {size}")
+    if size > len(techniques):
+        raise VprError(f"--all-combinations {size} needs at least {size} techniques, got {len(techniques)}")
+    return [[p, *[t for t in combo if t != p]] for combo in itertools.combinations(techniques, size) for p in combo]
+
+
+def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], size: int,
+                           config: SwitchHitConfig) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """Every combination of `size` techniques, each member as primary: (ranking, decisions).
+
+    The evidence is fitted once per technique and fold and shared; all runs are decided
+    together. The ranking has one row per run, by accuracy gain over the run's best member
+    (descending; ties in run order), with McNemar of SwitchHit vs that member."""
+    techniques = check_techniques(techniques, minimum=2)
+    lists = combination_runs(techniques, size)
+    prepared = prepare(engine, dataset, techniques, config)
+    runs = runs_frame(lists)
+    decisions = decide(prepared, runs, config)
+    alone = prepared.queries.select(pl.col("technique").cast(pl.String), "query_id",
+                                    pl.col("correct").alias("member_correct"))
+    member_n = alone.group_by("technique").agg(pl.col("member_correct").sum().alias("member_n_correct"))
+    best = (runs.join(member_n, on="technique")
+            .sort(["run", "member_n_correct", "pos"], descending=[False, True, False])
+            .group_by("run", maintain_order=True).first()
+            .select("run", pl.col("technique").alias("best_member"), "member_n_correct"))
+    paired = (decisions.select("run", "query_id", "correct", "n_switches", "techniques_run")
+              .join(best, on="run")
+              .join(alone, left_on=["best_member", "query_id"], right_on=["technique", "query_id"]))
+    per_run = (paired.group_by("run").agg(
+        pl.len().alias("n_queries"),
+        pl.col("correct").sum().cast(pl.Int64).alias("n_correct"),
+        pl.first("best_member"), pl.first("member_n_correct").cast(pl.Int64).alias("best_member_n_correct"),
+        (pl.col("correct") & ~pl.col("member_correct")).sum().cast(pl.Int64).alias("n_first_only"),
+        (~pl.col("correct") & pl.col("member_correct")).sum().cast(pl.Int64).alias("n_second_only"),
+        (pl.col("n_switches") > 0).mean().alias("share_switched"),
+        pl.col("techniques_run").mean().alias("mean_techniques_run"),
+    ).sort("run"))
+    z = mcnemar_z(per_run["n_first_only"].to_numpy(), per_run["n_second_only"].to_numpy())
+    p = binomial_p_many(per_run["n_first_only"].to_numpy(), per_run["n_second_only"].to_numpy())
+    names = pl.DataFrame({"run": list(range(len(lists))), "primary": [r[0] for r in lists],
+                          "techniques": [",".join(r) for r in lists]}, schema_overrides={"run": pl.Int32})
+    ranking = (names.join(per_run, on="run")
+               .with_columns(pl.Series("z", z), pl.Series("p_value", p, dtype=pl.Float64),
+                             pl.Series("significant", np.abs(z) >= Z_CRITICAL))
+               .with_columns((pl.col("n_correct") - pl.col("best_member_n_correct")).alias("gain_queries"),
+                             (pl.col("n_correct") / pl.col("n_queries")).alias("accuracy"),
+                             (pl.col("best_member_n_correct") / pl.col("n_queries")).alias("best_member_accuracy"))
+               .with_columns((pl.col("accuracy") - pl.col("best_member_accuracy")).alias("accuracy_gain"))
+               .sort(["gain_queries", "run"], descending=[True, False])
+               .with_row_index("rank", offset=1)
+               .select("rank", "techniques", "primary", "n_queries", "n_correct", "accuracy", "best_member",
+                       "best_member_n_correct", "best_member_accuracy", "gain_queries", "accuracy_gain",
+                       "n_first_only", "n_second_only", "z", "p_value", "significant", "share_switched",
+                       "mean_techniques_run"))
+    combos = names.select("run", pl.col("techniques").str.replace_all(",", "+").alias("combination"))
+    return ranking, decisions.join(combos, on="run").drop("run")
+
+
+def binomial_p_many(n_first_only: np.ndarray, n_second_only: np.ndarray) -> np.ndarray:
+    """significance.binomial_p element-wise, vectorised: at p = 0.5 the binomial is symmetric,
+    so the exact two-sided p of k in n trials is min(1, 2 * P(X <= min(k, n - k))); 1.0 when
+    n = 0 (tested equal to scipy's binomtest)."""
+    k = np.minimum(n_first_only, n_second_only)
+    n = n_first_only + n_second_only
+    return np.where(n > 0, np.minimum(1.0, 2.0 * binom.cdf(k, np.maximum(n, 1), 0.5)), 1.0)
+
+
+def run_id(techniques: list[str], config: SwitchHitConfig, prefix: str | None = None) -> str:
+    """A stable id for a run's partition: the technique list (or `prefix`) and a config hash."""
+    digest = hashlib.sha1(json.dumps(config.as_dict(), sort_keys=True).encode()).hexdigest()[:8]
+    return f"{prefix or '+'.join(techniques)}-{digest}"
+
+
+def save_decisions(lake: Lake, dataset: str, decisions: pl.DataFrame, techniques: list[str],
+                   config: SwitchHitConfig, *, run: str, wait: bool = True) -> None:
+    """Write decisions (with a `combination` column, or one run's) and the run's settings."""
+    if "combination" not in decisions.columns:
+        decisions = decisions.with_columns(pl.lit("+".join(techniques)).alias("combination"))
+    rows = decisions.with_columns(pl.lit(dataset).alias("dataset"), pl.lit(run).alias("run"))
+    write_result(lake, "switchhit_decisions", rows.select(
+        "dataset", "run", "combination", "query_id", "fold", "path", "n_switches", "chosen", "top1_ref_id",
+        "posterior", "correct", "techniques_run"), wait=wait, dataset=dataset, run=run)
+    meta = pl.DataFrame({"dataset": [dataset], "run": [run], "techniques": [techniques],
+                         "config": [json.dumps(config.as_dict(), sort_keys=True)],
+                         "created_at": [datetime.now(UTC)]})
+    write_result(lake, "switchhit_runs", meta, wait=wait, dataset=dataset, run=run)

@@ -1,0 +1,1 @@
+"""The `vpr` command line: a thin layer over the library."""

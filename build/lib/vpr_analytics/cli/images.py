@@ -1,0 +1,150 @@
+"""`vpr ingest images`, `vpr fetch` and `vpr registry`: from image folders to the lake."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import click
+import polars as pl
+
+from ..datasets.registry import get_entry, load_registry
+from ..errors import VprError
+from ..extractors import DEFAULT_TECHNIQUES
+from ..ingest.top_k import check_top_k
+from .common import Context, emit, format_option, note, pass_ctx
+from .ingest import top_k_option
+
+DEFAULT_DATA_DIR = "data/raw"
+
+registry_option = click.option(
+    "--registry", "registry_files", multiple=True, type=click.Path(path_type=Path),
+    help="A TOML file of your own dataset entries (repeatable; also $VPR_REGISTRY).")
+quiet_option = click.option("--quiet", "-q", is_flag=True, help="No progress bars.")
+
+
+def default_data_dir() -> Path:
+    return Path(os.environ.get("VPR_DATA_DIR") or DEFAULT_DATA_DIR)
+
+
+def technique_list(single: tuple[str, ...], joined: str | None) -> list[str]:
+    names: list[str] = []
+    for part in [*single, *((joined or "").split(","))]:
+        for name in part.split(","):
+            if name.strip() and name.strip() not in names:
+                names.append(name.strip())
+    return names or list(DEFAULT_TECHNIQUES)
+
+
+def parse_params(items: tuple[str, ...], weights: Path | None) -> dict[str, dict[str, Any]]:
+    """`--param sad.width=32` -> {"sad": {"width": "32"}} (each extractor converts the types)."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        technique, dot, name = key.partition(".")
+        if not eq or not dot or not technique or not name:
+            raise VprError(f"--param {item!r}: expected TECHNIQUE.NAME=VALUE, e.g. sad.width=32")
+        out.setdefault(technique.strip(), {})[name.strip()] = value.strip()
+    if weights is not None:
+        out.setdefault("alexnet_conv3", {})["weights"] = str(weights)
+    return out
+
+
+@click.command("images")
+@click.option("--dataset", "-d", "name", required=True, help="Registered dataset name (see `vpr registry`).")
+@click.option("--data-dir", type=click.Path(path_type=Path), default=None,
+              help=f"Folder holding the dataset's folder (default: $VPR_DATA_DIR or {DEFAULT_DATA_DIR}).")
+@click.option("--technique", "-t", "technique", multiple=True, help="Technique (repeatable).")
+@click.option("--techniques", default=None, help=f"Comma-separated techniques (default: {','.join(DEFAULT_TECHNIQUES)}).")
+@click.option("--param", "params", multiple=True, metavar="TECH.NAME=VALUE",
+              help="A technique parameter over the registry's (repeatable), e.g. hog.preset=vprbench.")
+@click.option("--weights", type=click.Path(path_type=Path), default=None, help="AlexNet weights file for alexnet_conv3.")
+@click.option("--prefix", default="", help="Prefix of the technique ids in the lake (e.g. img_).")
+@click.option("--into", "into", default=None, help="Lake dataset id (default: the registry name).")
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes (default: every core).")
+@click.option("--no-cache", is_flag=True, help="Describe every image again, ignoring cached descriptors.")
+@click.option("--replace-dataset", is_flag=True, help="Replace everything the lake holds for the dataset.")
+@top_k_option
+@registry_option
+@quiet_option
+@format_option
+@pass_ctx
+def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tuple[str, ...], techniques: str | None,
+                   params: tuple[str, ...], weights: Path | None, prefix: str, into: str | None, workers: int | None,
+                   no_cache: bool, replace_dataset: bool, top_k: int | None, registry_files: tuple[Path, ...],
+                   quiet: bool, fmt: str) -> None:
+    """Describe a registered dataset's images with each technique and ingest the similarity matrices."""
+    from ..ingest.images import ingest_images
+
+    check_top_k(top_k)  # before describing any image
+
+    entry = get_entry(name, registry_files)
+    report, runs = ingest_images(
+        ctx.lake, entry, data_dir or default_data_dir(), technique_list(technique, techniques),
+        overrides=parse_params(params, weights), prefix=prefix, dataset=into, workers=workers,
+        progress=not quiet, use_cache=not no_cache, replace_dataset=replace_dataset, wait=not ctx.no_wait,
+        top_k=top_k,
+    )
+    for text in report.notes:
+        note(text)
+    accuracy = ctx.engine.query(
+        "SELECT technique, avg(CAST(correct AS DOUBLE)) AS accuracy FROM outcomes WHERE dataset = $d GROUP BY technique",
+        {"d": report.dataset},
+    )
+    acc = dict(zip(accuracy["technique"].to_list(), accuracy["accuracy"].to_list(), strict=True))
+    emit(pl.DataFrame({
+        "dataset": [report.dataset] * len(runs),
+        "technique": [r.technique for r in runs],
+        "n_queries": [report.n_queries] * len(runs),
+        "n_refs": [report.n_refs] * len(runs),
+        "described": [r.n_described for r in runs],
+        "cached": [r.n_cached for r in runs],
+        "encode_seconds": [r.encode_seconds for r in runs],
+        "match_seconds": [r.match_seconds for r in runs],
+        "accuracy": [acc.get(r.technique) for r in runs],
+    }), fmt, title=f"ingested {entry.title} into {ctx.lake_root}")
+
+
+@click.command("fetch")
+@click.argument("name")
+@click.option("--dest", type=click.Path(path_type=Path), default=None,
+              help=f"Where to unpack (default: $VPR_DATA_DIR or {DEFAULT_DATA_DIR}).")
+@click.option("--source", "source", type=int, default=None, help="Use only the N-th downloadable source (0-based).")
+@registry_option
+@quiet_option
+def fetch_command(name: str, dest: Path | None, source: int | None, registry_files: tuple[Path, ...], quiet: bool) -> None:
+    """Download a registered dataset (resumable, checksum-verified) and unpack it safely."""
+    from ..datasets.fetch import fetch
+
+    entry = get_entry(name, registry_files)
+    folder = fetch(entry, dest or default_data_dir(), source=source, progress=not quiet)
+    click.echo(f"{entry.name}: {folder}")
+    if entry.citation:
+        note(f"please cite: {entry.citation}")
+
+
+@click.command("registry")
+@registry_option
+@format_option
+def registry_command(registry_files: tuple[Path, ...], fmt: str) -> None:
+    """List the datasets `vpr ingest images` and `vpr fetch` know."""
+    entries = load_registry(registry_files).values()
+    emit(pl.DataFrame({
+        "dataset": [e.name for e in entries],
+        "title": [e.title for e in entries],
+        "folders": [list(e.folders) for e in entries],
+        "queries": [e.queries for e in entries],
+        "refs": [e.refs for e in entries],
+        "gt": [e.gt_rule + (f" +-{e.gt_n}" if e.gt_n is not None else f" {e.gt_file}") for e in entries],
+        "downloadable": [any(s.kind == "archive" for s in e.sources) for e in entries],
+        "origin": [e.origin for e in entries],
+    }).sort("dataset"), fmt)
+
+
+def register(group: click.Group) -> None:
+    from .ingest import ingest_group
+
+    ingest_group.add_command(images_command)
+    group.add_command(fetch_command)
+    group.add_command(registry_command)

@@ -1,0 +1,62 @@
+"""`vpr sql` (ad hoc SQL over the lake's views) and `vpr datasets` (what the lake holds)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..errors import VprError
+from .common import Context, emit, format_option, pass_ctx
+
+
+@click.command("sql")
+@click.argument("query", required=False)
+@click.option("--file", "sql_file", type=click.Path(path_type=Path), help="Read the query from a .sql file.")
+@click.option("--allow-external", is_flag=True,
+              help="Let the query read or write files outside the lake (COPY ... TO, read_csv of other files).")
+@format_option
+@pass_ctx
+def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_external: bool, fmt: str) -> None:
+    """Run ad hoc SQL against views named after the lake's tables (scores, outcomes, ...).
+
+    Queries may only touch files inside the lake unless --allow-external is given, so a
+    .sql file from someone else cannot write elsewhere on the machine.
+    """
+    if (query is None) == (sql_file is None):
+        raise VprError("give either a QUERY argument or --file q.sql")
+    if sql_file is not None:
+        try:
+            query = sql_file.read_text()
+        except OSError as exc:
+            raise VprError(f"cannot read {sql_file}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise VprError(f"cannot read {sql_file}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    assert query is not None
+    engine = ctx.engine
+    if not allow_external and hasattr(engine, "restrict_to_lake"):
+        engine.restrict_to_lake()
+    emit(engine.query(query), fmt)
+
+
+@click.command("datasets")
+@format_option
+@pass_ctx
+def datasets_command(ctx: Context, fmt: str) -> None:
+    """List the datasets in the lake with their sizes and techniques."""
+    frame = ctx.engine.query(
+        """
+        SELECT d.dataset, d.n_queries, d.n_refs, d.gt_kind, d.source,
+               (SELECT count(*) FROM ground_truth g WHERE g.dataset = d.dataset) AS n_gt_pairs,
+               (SELECT string_agg(t.technique, ',' ORDER BY t.technique) FROM techniques t
+                 WHERE t.dataset = d.dataset) AS techniques,
+               d.ingested_at
+        FROM datasets d ORDER BY d.dataset
+        """
+    )
+    emit(frame, fmt)
+
+
+def register(group: click.Group) -> None:
+    group.add_command(sql_command)
+    group.add_command(datasets_command)

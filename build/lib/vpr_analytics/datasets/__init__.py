@@ -1,0 +1,1 @@
+"""Known datasets (registry.toml, plus users' own files) and fetching them."""

@@ -1,0 +1,1 @@
+"""Offline stage: turn precomputed results, descriptors or images into lake tables."""

@@ -1,0 +1,199 @@
+"""Writing one dataset's GT and technique similarity matrices into the lake, atomically.
+
+Every ingest front end (VPR-Bench trees, matrix files, descriptors, images) ends here.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from ..engine import Engine
+from ..errors import VprError
+from ..faults import checkpoint
+from ..lake import Lake, tables_with_dataset
+from ..schema import schema
+from ..slug import slugify
+from .ground_truth import GroundTruth
+from .top_k import check_top_k, outcomes_table, score_stats_table, top_k_tables
+
+CORE_TABLES = ("datasets", "ground_truth", "techniques", "scores", "outcomes")
+
+
+@dataclass
+class TechniqueMatrix:
+    """One technique's Q x R similarity matrix (larger is more similar) and its provenance."""
+
+    technique: str
+    similarity: np.ndarray
+    source: str
+    descriptor: str
+    encode_seconds: float | None = None
+    match_seconds: float | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class IngestReport:
+    dataset: str
+    n_queries: int
+    n_refs: int
+    techniques: list[str]
+    rows: dict[str, int]
+    notes: list[str]
+
+
+def check_matrix(m: TechniqueMatrix, gt: GroundTruth) -> np.ndarray:
+    """The matrix as float32 after shape and finiteness checks against the GT."""
+    sim = np.asarray(m.similarity)
+    where = f"{m.source} (technique {m.technique})"
+    if sim.ndim != 2:
+        raise VprError(f"{where}: similarity must be a 2-D Q x R matrix, got shape {sim.shape}")
+    if sim.shape != (gt.n_queries, gt.n_refs):
+        raise VprError(
+            f"{where}: matrix is {sim.shape[0]} x {sim.shape[1]} but the ground truth has "
+            f"{gt.n_queries} queries and {gt.n_refs} references"
+        )
+    if not np.issubdtype(sim.dtype, np.number) or np.issubdtype(sim.dtype, np.complexfloating):
+        raise VprError(f"{where}: similarity must be real numbers, got dtype {sim.dtype}")
+    with np.errstate(over="ignore", invalid="ignore"):  # beyond float32's range becomes inf, refused below
+        sim32 = sim.astype(np.float32, copy=False)
+    finite = np.isfinite(sim32)
+    if not finite.all():
+        q, r = np.argwhere(~finite)[0]
+        raise VprError(f"{where}: {int((~finite).sum())} NaN or infinite score(s), first at query {q}, ref {r} ({sim32[q, r]})")
+    return sim32
+
+
+def scores_batches(sim: np.ndarray, rows_per_batch: int = 1 << 22) -> Iterator[pa.Table]:
+    """`scores_table` in slices of whole queries, so the id columns never exist for the whole matrix."""
+    step = max(1, rows_per_batch // max(sim.shape[1], 1))
+    for lo in range(0, sim.shape[0], step):
+        yield scores_table(sim[lo:lo + step], first_query=lo)
+
+
+def scores_table(sim: np.ndarray, first_query: int = 0) -> pa.Table:
+    """The file columns of `scores` for matrix rows `first_query`.. (partition columns go separately)."""
+    q, r = sim.shape
+    return pa.table({
+        "query_id": pa.array(np.repeat(np.arange(first_query, first_query + q, dtype=np.int32), r)),
+        "ref_id": pa.array(np.tile(np.arange(r, dtype=np.int32), q)),
+        "similarity": pa.array(sim.reshape(-1)),
+    })
+
+
+def _technique_row(dataset: str, m: TechniqueMatrix, top_k: int | None = None) -> dict[str, Any]:
+    return {
+        "dataset": dataset,
+        "technique": m.technique,
+        "source": m.source,
+        "descriptor": m.descriptor,
+        "encode_seconds": m.encode_seconds,
+        "match_seconds": m.match_seconds,
+        "params": json.dumps(m.params, sort_keys=True, default=str),
+        "top_k": top_k,
+    }
+
+
+def existing_ground_truth(lake: Lake, dataset: str) -> GroundTruth | None:
+    if not lake.has_partition("datasets", dataset=dataset):
+        return None
+    with Engine(lake.root) as eng:
+        meta = eng.query("SELECT n_queries, n_refs FROM datasets WHERE dataset = $d", {"d": dataset})
+        pairs = eng.query("SELECT query_id, ref_id FROM ground_truth WHERE dataset = $d", {"d": dataset})
+    if meta.height != 1:
+        return None
+    return GroundTruth.from_pairs(pairs["query_id"].to_numpy(), pairs["ref_id"].to_numpy(),
+                                  int(meta["n_queries"][0]), int(meta["n_refs"][0]), kind="lake", source=str(lake.root))
+
+
+def ingest(
+    lake: Lake,
+    dataset: str,
+    gt: GroundTruth,
+    techniques: list[TechniqueMatrix],
+    *,
+    source: str,
+    replace_dataset: bool = True,
+    wait: bool = True,
+    notes: list[str] | None = None,
+    top_k: int | None = None,
+) -> IngestReport:
+    """Write `gt` and every technique's matrix as dataset `dataset`, all or nothing.
+
+    With `replace_dataset`, everything the lake held for the dataset (results included)
+    is replaced. Otherwise the techniques are added to (or replace their namesakes in) an
+    existing dataset, whose GT must be identical; results of that dataset are dropped,
+    since they were computed without the new techniques.
+
+    With `top_k` = K, `scores` keeps only each query's K best refs (similarity desc, ties to
+    the lowest ref id); outcomes are still computed from the full matrices (in numpy, in
+    blocks of queries: ingest.top_k.outcomes_table), so they are exact.
+    `score_stats` (min, max, count of each full vector) is written in both modes.
+    """
+    dataset = slugify(dataset, "dataset")
+    notes = list(notes or [])
+    check_top_k(top_k)
+    if not techniques:
+        raise VprError(f"nothing to ingest into dataset {dataset}: no technique given")
+    ids = [slugify(m.technique, "technique") for m in techniques]
+    dup = sorted({t for t in ids if ids.count(t) > 1})
+    if dup:
+        raise VprError(f"technique id(s) {dup} given more than once for dataset {dataset}")
+    for m, tid in zip(techniques, ids, strict=True):
+        m.technique = tid
+    matrices = [check_matrix(m, gt) for m in techniques]
+
+    with lake.transaction(wait=wait) as tx:
+        if not replace_dataset:
+            old = existing_ground_truth(lake, dataset)
+            if old is not None and not old.same_pairs(gt):
+                raise VprError(
+                    f"dataset {dataset} is already in the lake with a different ground truth "
+                    f"({old.n_queries} x {old.n_refs}); re-ingest the whole dataset to replace it"
+                )
+            replace_dataset = old is None
+        if replace_dataset:
+            for table in tables_with_dataset():
+                tx.replace(table, dataset=dataset)
+        else:
+            for table in tables_with_dataset():
+                if schema(table).kind == "result":
+                    tx.replace(table, dataset=dataset)
+            for table in ("datasets", "ground_truth"):
+                tx.replace(table, dataset=dataset)
+        tx.write("datasets", pa.Table.from_pylist([{
+            "dataset": dataset, "n_queries": gt.n_queries, "n_refs": gt.n_refs, "source": source,
+            "gt_kind": gt.kind, "ingested_at": datetime.now(UTC),
+        }]), origin=source)
+        tx.write("ground_truth", gt.to_arrow(dataset), origin=gt.source)
+        tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m, top_k) for m in techniques]),
+                 origin=source)
+        for m, sim in zip(techniques, matrices, strict=True):
+            part = {"dataset": dataset, "technique": m.technique}
+            if top_k is None:
+                tx.write_batches("scores", scores_batches(sim), origin=m.source, partition=part)
+                tx.write("score_stats", score_stats_table(sim), origin=m.source, partition=part)
+            else:
+                kept, stats = top_k_tables(sim, top_k)
+                tx.write("scores", kept, origin=m.source, partition=part)
+                tx.write("score_stats", stats, origin=m.source, partition=part)
+        checkpoint("ingest.outcomes")
+        # outcomes from the matrices in memory, block by block: the same definitions as
+        # sql/outcomes/outcomes.sql (which `vpr lake check --outcomes` runs over the stored
+        # scores to verify them), without a second pass over Q x R rows in a query engine
+        for m, sim in zip(techniques, matrices, strict=True):
+            tx.write("outcomes", outcomes_table(sim, gt.query_ids, gt.ref_ids), origin=m.source,
+                     partition={"dataset": dataset, "technique": m.technique})
+        if top_k is not None:
+            if top_k < gt.n_refs:
+                notes.append(f"top-K storage: scores keep each query's {top_k} best of {gt.n_refs} references; "
+                             f"outcomes come from the full matrices")
+        rows = dict(tx.rows)
+    return IngestReport(dataset, gt.n_queries, gt.n_refs, ids, rows, notes)

@@ -1,0 +1,336 @@
+"""Readers for the files users bring: similarity matrices, ground truth, descriptors.
+
+Every reader returns plain numpy arrays (or a `GroundTruth`) and raises `VprError` with
+the file's path and the problem; none touches the lake.
+"""
+
+from __future__ import annotations
+
+import csv
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from ..errors import VprError
+from .ground_truth import GroundTruth
+from .safe_pickle import load_npy, load_npz
+
+MATRIX_SUFFIXES = (".npy", ".npz", ".csv", ".parquet")
+DESCRIPTOR_SUFFIXES = (".npy", ".npz", ".mat")
+GT_LAYOUTS = ("auto", "qr", "rq")
+
+
+def _existing(path: Path | str, kinds: tuple[str, ...], what: str) -> tuple[Path, str]:
+    path = Path(path)
+    if not path.exists():
+        raise VprError(f"{path}: no such file")
+    if path.is_dir():
+        raise VprError(f"{path}: is a folder, expected a {what} file")
+    suffix = path.suffix.lower()
+    if suffix not in kinds:
+        raise VprError(f"{path}: cannot read {what} from a {suffix or 'suffix-less'} file; use {', '.join(kinds)}")
+    return path, suffix
+
+
+def pick_key(arrays: dict[str, np.ndarray], key: str | None, source: Path | str, *, prefer: tuple[str, ...] = ()) -> np.ndarray:
+    """The array named `key`, else the only array, else the first of `prefer` present."""
+    names = sorted(arrays)
+    shown = [n if n.isprintable() else repr(n) for n in names]  # member names are file content: one line
+    if key is not None:
+        if key not in arrays:
+            raise VprError(f"{source}: no array named {key!r}; it holds: {', '.join(shown) or 'nothing'}")
+        return arrays[key]
+    if len(names) == 1:
+        return arrays[names[0]]
+    for name in prefer:
+        if name in arrays:
+            return arrays[name]
+    if not names:
+        raise VprError(f"{source}: holds no arrays")
+    raise VprError(f"{source}: holds several arrays ({', '.join(shown)}); choose one with --key")
+
+
+def _numeric_2d(a: np.ndarray, source: Path | str, what: str) -> np.ndarray:
+    a = np.asarray(a)
+    if a.dtype.hasobject:
+        try:
+            a = a.astype(np.float64)
+        except (TypeError, ValueError, OverflowError, RecursionError):
+            raise VprError(f"{source}: the {what} holds non-numeric objects") from None
+    if a.ndim != 2:
+        raise VprError(f"{source}: the {what} must be a 2-D array, got shape {a.shape}")
+    if a.size == 0:
+        raise VprError(f"{source}: the {what} is empty (shape {a.shape})")
+    if a.dtype.kind not in "iuf":  # bool, complex, timedelta, strings, records are not scores
+        raise VprError(f"{source}: the {what} must hold real numbers, got dtype {a.dtype}")
+    return a
+
+
+# --- similarity matrices ------------------------------------------------------------------
+
+def read_matrix(path: Path | str, key: str | None = None) -> np.ndarray:
+    """A Q x R score matrix from .npy, .npz (`key` or the single array), .csv or .parquet."""
+    path, suffix = _existing(path, MATRIX_SUFFIXES, "score matrix")
+    if suffix == ".npy":
+        a = load_npy(path)
+    elif suffix == ".npz":
+        a = pick_key(load_npz(path), key, path)
+    elif suffix == ".csv":
+        a = _csv_matrix(path)
+    else:
+        a = _parquet_matrix(path)
+    return _numeric_2d(a, path, "score matrix")
+
+
+def finite_or_error(a: np.ndarray, source: Path | str, what: str) -> None:
+    bad = ~np.isfinite(a)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise VprError(f"{source}: {int(bad.sum())} NaN or infinite value(s) in the {what}, first at {idx}")
+
+
+def to_similarity(matrix: np.ndarray, *, distance: bool) -> tuple[np.ndarray, str]:
+    """The matrix as similarities (distances negated) and the conversion's description."""
+    if distance:
+        return -np.asarray(matrix, dtype=np.float64), "distance negated"
+    return matrix, ""
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _csv_layout(path: Path) -> tuple[str, bool, list[str]]:
+    """Separator, whether the first line is a header, and that first line's fields."""
+    try:
+        with open(path, newline="") as fh:
+            first = fh.readline()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VprError(f"{path}: cannot read ({exc})") from None
+    if not first.strip():
+        raise VprError(f"{path}: empty CSV file")
+    sep = next((s for s in (",", "\t", ";") if s in first), " ")
+    try:
+        fields = [f.strip() for f in next(csv.reader([first.strip()], delimiter=sep))]
+    except csv.Error as exc:
+        raise VprError(f"{path}: not a readable CSV table ({exc})") from None
+    if sep == " ":
+        fields = first.split()
+    header = not all(_is_number(f) for f in fields if f)
+    return sep, header, fields
+
+
+def _read_csv_numbers(path: Path) -> tuple[np.ndarray, list[str] | None]:
+    import polars as pl
+
+    sep, header, fields = _csv_layout(path)
+    try:
+        if sep == " ":
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # "input contained no data": reported as an empty matrix
+                data = np.loadtxt(path, ndmin=2, skiprows=int(header), dtype=np.float64)
+            return data, (fields if header else None)
+        frame = pl.read_csv(path, has_header=header, separator=sep, infer_schema_length=0)
+        data = frame.select(pl.all().str.strip_chars().cast(pl.Float64, strict=True)).to_numpy()
+    except (pl.exceptions.PolarsError, ValueError, OSError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise VprError(f"{path}: not a numeric CSV table ({first})") from None
+    return data, (frame.columns if header else None)
+
+
+def _csv_matrix(path: Path) -> np.ndarray:
+    data, _ = _read_csv_numbers(path)
+    return data
+
+
+def _parquet_matrix(path: Path) -> np.ndarray:
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as exc:
+        raise VprError(f"{path}: not a readable Parquet file ({_first_line(exc)})") from None
+    names = table.column_names
+    if len(set(names)) != len(names):
+        raise VprError(f"{path}: column names repeat: {sorted({n for n in names if names.count(n) > 1})}")
+    if {"query_id", "ref_id", "similarity"} <= set(names):
+        return _long_to_matrix(table, path)
+    for name, typ in zip(names, table.schema.types, strict=True):
+        if not (pa.types.is_integer(typ) or pa.types.is_floating(typ)):
+            raise VprError(f"{path}: column {name!r} is {typ}, not numeric (expected one numeric column per "
+                           "reference, or long format query_id, ref_id, similarity)")
+    if table.num_rows == 0 or not names:
+        raise VprError(f"{path}: the score matrix is empty ({table.num_rows} rows, {len(names)} columns)")
+    cols = [table.column(n).to_numpy(zero_copy_only=False).astype(np.float64) for n in names]
+    return np.stack(cols, axis=1)
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
+def _long_to_matrix(table: pa.Table, path: Path) -> np.ndarray:
+    """Pivot (query_id, ref_id, similarity) rows into a full Q x R matrix; every pair exactly once."""
+    for name, ok in (("query_id", pa.types.is_integer), ("ref_id", pa.types.is_integer),
+                     ("similarity", lambda t: pa.types.is_integer(t) or pa.types.is_floating(t))):
+        typ = table.schema.field(name).type
+        if not ok(typ) or table.column(name).null_count:
+            raise VprError(f"{path}: column {name} is {typ}" + (" with nulls" if ok(typ) else "")
+                           + ", expected integer ids and numeric similarities")
+    q = np.asarray(table.column("query_id").to_numpy())
+    r = np.asarray(table.column("ref_id").to_numpy())
+    s = np.asarray(table.column("similarity").to_numpy(), dtype=np.float64)
+    if q.size == 0:
+        raise VprError(f"{path}: the score table is empty")
+    for name, ids in (("query_id", q), ("ref_id", r)):
+        if not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0:
+            raise VprError(f"{path}: column {name} must hold integers >= 0")
+    n_q, n_r = int(q.max()) + 1, int(r.max()) + 1
+    message = (f"{path}: long-format scores must hold every (query_id, ref_id) pair of "
+               f"{n_q} x {n_r} exactly once, got {q.size} rows")
+    if q.size != n_q * n_r:  # checked first: then n_q * n_r is small and cannot overflow below
+        raise VprError(message)
+    flat = q.astype(np.int64) * n_r + r.astype(np.int64)
+    if np.unique(flat).size != flat.size:
+        raise VprError(message)
+    out = np.empty(n_q * n_r, dtype=np.float64)
+    out[flat] = s
+    return out.reshape(n_q, n_r)
+
+
+# --- ground truth -------------------------------------------------------------------------
+
+def vprbench_ground_truth(array: np.ndarray, n_refs: int, source: str) -> GroundTruth:
+    """GT from VPR-Bench's Q x 2 object array of [query_id, [acceptable ref ids]]."""
+    a = np.asarray(array, dtype=object)
+    if a.ndim != 2 or a.shape[1] != 2 or a.shape[0] == 0:
+        raise VprError(f"{source}: a VPR-Bench ground truth is a Q x 2 array [query_id, [ref ids]], got shape {a.shape}")
+    try:
+        rows = [[_integer(x) for x in np.asarray(refs if refs is not None else [], dtype=object).reshape(-1)]
+                for refs in a[:, 1]]
+        qids = [_integer(q) for q in a[:, 0]]
+    except (TypeError, ValueError, OverflowError, RecursionError):
+        raise VprError(f"{source}: rows must be [integer query_id, [integer ref ids]]") from None
+    q = np.repeat(np.asarray(qids, np.int64), [len(r) for r in rows])
+    r = np.asarray([x for row in rows for x in row], np.int64)
+    return GroundTruth.from_pairs(q, r, a.shape[0], n_refs, kind="vprbench_npy", source=source)
+
+
+def _integer(x: object) -> int:
+    v = float(x)  # type: ignore[arg-type]
+    if not np.isfinite(v) or v != int(v) or abs(v) >= 2**62:  # beyond any matrix, and int64 range
+        raise ValueError(x)
+    return int(v)
+
+
+def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: str = "auto",
+                      key: str | None = None, notes: list[str] | None = None) -> GroundTruth:
+    """GT for a Q x R matrix from a VPR-Bench .npy, a boolean matrix (.npy/.npz) or a pairs CSV.
+
+    `layout` says how a boolean matrix is laid out: `qr` (queries x refs), `rq` (refs x
+    queries, the GThard/GTsoft layout of the popular VPR tutorial), or `auto`: R x Q with
+    Q != R is transposed, a square matrix is taken as `qr` (with a note).
+    """
+    if layout not in GT_LAYOUTS:
+        raise VprError(f"--gt-layout must be one of {', '.join(GT_LAYOUTS)}, got {layout!r}")
+    path, suffix = _existing(path, (".npy", ".npz", ".csv"), "ground truth")
+    if suffix == ".csv":
+        return _pairs_csv(path, n_queries, n_refs)
+    a = load_npy(path) if suffix == ".npy" else pick_key(load_npz(path), key, path, prefer=("GThard", "gt"))
+    if a.dtype.hasobject:
+        return vprbench_ground_truth(a, n_refs, str(path))
+    return _boolean_gt(a, path, n_queries, n_refs, layout, notes if notes is not None else [])
+
+
+def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: str, notes: list[str]) -> GroundTruth:
+    if a.ndim != 2:
+        raise VprError(f"{path}: a ground-truth matrix must be 2-D, got shape {a.shape}")
+    if a.dtype != np.bool_:
+        if a.dtype.hasobject or not np.issubdtype(a.dtype, np.number):
+            raise VprError(f"{path}: neither a boolean GT matrix nor a VPR-Bench [query_id, [ref ids]] array "
+                           f"(dtype {a.dtype}, shape {a.shape})")
+        if not np.isin(a, (0, 1)).all():
+            raise VprError(f"{path}: a ground-truth matrix must hold only 0/1 or True/False values")
+        a = a.astype(bool)
+    want, flipped = (n_queries, n_refs), (n_refs, n_queries)
+    if layout == "auto":
+        if a.shape == want and want == flipped:
+            notes.append(f"{path}: square {a.shape[0]} x {a.shape[1]} GT matrix read as queries x refs "
+                         "(pass --gt-layout rq if it is refs x queries)")
+        elif a.shape == flipped and want != flipped:
+            notes.append(f"{path}: GT matrix is {a.shape[0]} x {a.shape[1]} = refs x queries; transposed")
+            a = a.T
+    elif layout == "rq":
+        a = a.T
+    if a.shape != want:
+        raise VprError(f"{path}: GT matrix is {a.shape[0]} x {a.shape[1]} (as {layout}) but the scores are "
+                       f"{n_queries} queries x {n_refs} refs")
+    return GroundTruth.from_matrix(a, kind="boolean_matrix", source=str(path))
+
+
+def _pairs_csv(path: Path, n_queries: int, n_refs: int) -> GroundTruth:
+    data, header = _read_csv_numbers(path)
+    if data.ndim != 2 or data.shape[1] < 2:
+        raise VprError(f"{path}: a GT CSV needs two columns query_id, ref_id")
+    cols = (0, 1)
+    if header is not None and {"query_id", "ref_id"} <= set(header):
+        cols = (header.index("query_id"), header.index("ref_id"))
+    pairs = data[:, cols]
+    if not np.isfinite(pairs).all() or (pairs != np.round(pairs)).any():
+        raise VprError(f"{path}: query_id and ref_id must be integers")
+    if (np.abs(pairs) >= 2**31).any():
+        bad = pairs[np.abs(pairs) >= 2**31][0]
+        raise VprError(f"{path}: id {bad:g} is out of range (the scores are {n_queries} x {n_refs})")
+    return GroundTruth.from_pairs(pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64), n_queries, n_refs,
+                                  kind="pairs_csv", source=str(path))
+
+
+# --- descriptors --------------------------------------------------------------------------
+
+def read_descriptors(path: Path | str, key: str | None = None) -> np.ndarray:
+    """An N x D descriptor matrix (one row per image) from .npy, .npz or MATLAB .mat."""
+    path, suffix = _existing(path, DESCRIPTOR_SUFFIXES, "descriptor")
+    if suffix == ".npy":
+        a = load_npy(path)
+    elif suffix == ".npz":
+        a = pick_key(load_npz(path), key, path)
+    else:
+        a = _read_mat(path, key)
+    a = _numeric_2d(a, path, "descriptor matrix")
+    finite_or_error(a, path, "descriptors")
+    return a
+
+
+def _read_mat(path: Path, key: str | None) -> np.ndarray:
+    import scipy.io
+
+    try:
+        data = scipy.io.loadmat(path)
+    except NotImplementedError:  # scipy: "Please use HDF reader for matlab v7.3 files"
+        return _read_mat_v73(path, key)
+    except Exception as exc:  # scipy decoding hostile bytes: MatReadError, zlib.error, ValueError, ...
+        raise VprError(f"{path}: not a readable MATLAB .mat file ({type(exc).__name__}: {_first_line(exc)})") from None
+    arrays = {k: v for k, v in data.items() if not k.startswith("__") and isinstance(v, np.ndarray)}
+    return pick_key(arrays, key, path)
+
+
+def _read_mat_v73(path: Path, key: str | None) -> np.ndarray:
+    try:
+        import h5py  # type: ignore[import-not-found]
+    except ImportError:
+        raise VprError(f"{path}: is a MATLAB v7.3 (HDF5) file, which needs h5py (pip install h5py), "
+                       "or save it with MATLAB's -v7 option") from None
+    try:
+        with h5py.File(path, "r") as fh:
+            arrays = {k: v for k, v in fh.items() if isinstance(v, h5py.Dataset)}
+            chosen = pick_key(arrays, key, path)  # type: ignore[arg-type]
+            return np.asarray(chosen[()]).T  # MATLAB is column-major: h5py sees the dimensions reversed
+    except OSError as exc:
+        raise VprError(f"{path}: not a readable MATLAB v7.3 file ({exc})") from None

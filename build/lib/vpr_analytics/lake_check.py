@@ -1,0 +1,97 @@
+"""`vpr lake check`: verify every committed file against the manifest and data_schema/."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .lake import Lake, file_sha256
+from .schema import all_schemas
+
+
+@dataclass(frozen=True)
+class Problem:
+    file: str
+    problem: str
+
+
+def check_lake(lake: Lake, *, hashes: bool = True) -> list[Problem]:
+    """Every problem found: missing, truncated or altered files, schema drift, id ranges."""
+    manifest = lake.manifest()
+    problems: list[Problem] = []
+    schemas = all_schemas()
+    for rel, meta in sorted(manifest.files.items()):
+        path = lake.root / rel
+        table = Path(rel).parts[0]
+        spec = schemas.get(table)
+        if spec is None:
+            problems.append(Problem(rel, f"belongs to no declared table ({table})"))
+            continue
+        if not path.is_file():
+            problems.append(Problem(rel, "is missing"))
+            continue
+        if hashes and file_sha256(path) != meta.get("sha256"):
+            problems.append(Problem(rel, "content hash differs from the one recorded at commit"))
+        try:
+            pf = pq.ParquetFile(path)
+            got = pf.schema_arrow
+            rows = pf.metadata.num_rows
+        except (pa.ArrowException, OSError) as exc:
+            problems.append(Problem(rel, f"is not a readable Parquet file ({str(exc).splitlines()[0]})"))
+            continue
+        want = spec.arrow_schema(with_partitions=False)
+        if [(f.name, f.type) for f in got] != [(f.name, f.type) for f in want]:
+            problems.append(Problem(rel, f"schema {got.names} does not match data_schema/{table}.toml"))
+        if rows != meta.get("rows"):
+            problems.append(Problem(rel, f"has {rows} rows, {meta.get('rows')} recorded at commit"))
+    if not problems:
+        problems += _check_id_ranges(lake)
+    return problems
+
+
+def check_outcomes(lake: Lake) -> list[Problem]:
+    """Recompute outcomes with sql/outcomes/outcomes.sql from the stored scores and compare.
+
+    Only techniques stored in full qualify (top-K storage cannot reproduce them).
+    """
+    import polars as pl
+
+    from .engine import Engine
+
+    out: list[Problem] = []
+    with Engine(lake.root) as eng:
+        full = eng.query("SELECT dataset, technique FROM techniques WHERE top_k IS NULL ORDER BY ALL").rows()
+        datasets = sorted({d for d, _ in full})
+        for dataset in datasets:
+            techs = [t for d, t in full if d == dataset]
+            again = eng.sql("outcomes/outcomes", dataset=dataset).filter(pl.col("technique").is_in(techs))
+            stored = eng.query("SELECT * FROM outcomes WHERE dataset = $d ORDER BY technique, query_id", {"d": dataset})
+            stored = stored.filter(pl.col("technique").is_in(techs))
+            for tech in techs:
+                a = again.filter(pl.col("technique") == tech).sort("query_id")
+                b = stored.filter(pl.col("technique") == tech).sort("query_id")
+                if not a.equals(b):
+                    out.append(Problem(f"outcomes/dataset={dataset}/technique={tech}",
+                                       "differs from the outcomes recomputed from the stored scores"))
+    return out
+
+
+def _check_id_ranges(lake: Lake) -> list[Problem]:
+    """GT and score ids within each dataset's 0..Q-1 and 0..R-1."""
+    from .engine import Engine
+
+    out: list[Problem] = []
+    with Engine(lake.root) as eng:
+        for table in ("ground_truth", "scores", "outcomes"):
+            ref_col = "top1_ref_id" if table == "outcomes" else "ref_id"
+            bad = eng.query(
+                f"""SELECT t.dataset, count(*) AS n FROM {table} t JOIN datasets d USING (dataset)
+                    WHERE t.query_id < 0 OR t.query_id >= d.n_queries OR t.{ref_col} < 0 OR t.{ref_col} >= d.n_refs
+                    GROUP BY t.dataset"""
+            )
+            for dataset, n in bad.rows():
+                out.append(Problem(f"{table}/dataset={dataset}", f"{n} row(s) with ids outside the dataset's range"))
+    return out

@@ -1,0 +1,1 @@
+"""Charts (altair) and the offline HTML report built from the lake's result tables."""

@@ -1,0 +1,79 @@
+-- name: metrics/average_precision
+-- description: mAP per technique (docs/methods.md §1): the mean, over queries with non-empty GT, of the average
+-- description: precision of the full ranked reference list (similarity desc, ties by ref_id asc):
+-- description: AP(q) = (1 / |GT(q)|) * sum over GT refs g of (GT refs ranked at or above g) / rank(g).
+-- description: Queries with empty GT are left out; a technique with no such query has no row.
+-- description: Top-K storage: `scores` holds the first n_stored refs of that ranking, so `map` is the AP
+-- description: of the stored list (a GT ref left out adds 0): a lower bound. `map_upper` places the
+-- description: m GT refs left out right after the list (rank n_stored + j, precision at most
+-- description: (h + j) / (n_stored + j) with h GT refs found): an upper bound. n_queries_bounded =
+-- description: queries with a GT ref left out; when it is 0, map = map_upper is exact.
+-- param: dataset  the dataset id
+WITH ap_gt AS (
+    SELECT query_id, ref_id FROM ground_truth WHERE dataset = $dataset
+),
+ap_n_relevant AS (
+    SELECT query_id, count(*) AS n_relevant FROM ap_gt GROUP BY query_id
+),
+ap_lists AS (
+    SELECT st.technique, st.query_id, st.n_stored, n.n_relevant
+    FROM score_stats AS st JOIN ap_n_relevant AS n ON st.query_id = n.query_id
+    WHERE st.dataset = $dataset
+),
+-- rank of each stored GT ref = 1 + the stored refs ranked above it; counting beats sorting every list
+ap_gt_scores AS (
+    SELECT s.technique, s.query_id, s.ref_id, s.similarity
+    FROM scores AS s JOIN ap_gt AS g ON s.query_id = g.query_id AND s.ref_id = g.ref_id
+    WHERE s.dataset = $dataset
+),
+ap_gt_rank AS (
+    SELECT g.technique, g.query_id, g.ref_id,
+           1 + count(*) FILTER (WHERE s.similarity > g.similarity
+                                   OR (s.similarity = g.similarity AND s.ref_id < g.ref_id)) AS ref_rank
+    FROM ap_gt_scores AS g
+    JOIN scores AS s ON s.dataset = $dataset AND s.technique = g.technique AND s.query_id = g.query_id
+    GROUP BY g.technique, g.query_id, g.ref_id
+),
+ap_hits AS (
+    SELECT technique, query_id, ref_id, ref_rank,
+           row_number() OVER (PARTITION BY technique, query_id ORDER BY ref_rank) AS n_relevant_so_far
+    FROM ap_gt_rank
+),
+ap_found AS (
+    SELECT technique, query_id, sum(CAST(n_relevant_so_far AS DOUBLE) / ref_rank) AS precision_sum,
+           count(*) AS n_found
+    FROM ap_hits GROUP BY technique, query_id
+),
+-- GT refs not in the stored list (none in full storage), numbered j = 1..m per list
+ap_missing AS (
+    SELECT l.technique, l.query_id, l.n_stored,
+           row_number() OVER (PARTITION BY l.technique, l.query_id ORDER BY g.ref_id) AS j
+    FROM ap_lists AS l
+    JOIN ap_gt AS g ON g.query_id = l.query_id
+    LEFT JOIN ap_hits AS h ON h.technique = l.technique AND h.query_id = l.query_id AND h.ref_id = g.ref_id
+    WHERE h.ref_id IS NULL
+),
+ap_missing_best AS (
+    SELECT m.technique, m.query_id,
+           sum(CAST(coalesce(f.n_found, 0) + m.j AS DOUBLE) / (m.n_stored + m.j)) AS precision_sum
+    FROM ap_missing AS m
+    LEFT JOIN ap_found AS f ON f.technique = m.technique AND f.query_id = m.query_id
+    GROUP BY m.technique, m.query_id
+),
+ap_query AS (
+    SELECT l.technique, l.query_id,
+           coalesce(f.precision_sum, 0.0) / l.n_relevant AS average_precision,
+           (coalesce(f.precision_sum, 0.0) + coalesce(mb.precision_sum, 0.0)) / l.n_relevant AS average_precision_upper,
+           coalesce(f.n_found, 0) < l.n_relevant AS bounded
+    FROM ap_lists AS l
+    LEFT JOIN ap_found AS f ON f.technique = l.technique AND f.query_id = l.query_id
+    LEFT JOIN ap_missing_best AS mb ON mb.technique = l.technique AND mb.query_id = l.query_id
+)
+SELECT technique,
+       count(*) AS n_queries_with_gt,
+       avg(average_precision) AS map,
+       avg(average_precision_upper) AS map_upper,
+       CAST(sum(CASE WHEN bounded THEN 1 ELSE 0 END) AS BIGINT) AS n_queries_bounded
+FROM ap_query
+GROUP BY technique
+ORDER BY technique

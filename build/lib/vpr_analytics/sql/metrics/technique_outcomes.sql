@@ -1,0 +1,12 @@
+-- name: metrics/technique_outcomes
+-- description: The outcomes of each technique of a dataset in the shape of `system_outcomes`
+-- description: (system, query_id, correct, score), so one set of PR statistics serves techniques
+-- description: and ensembles alike: system = technique, score = top-1 score s(q) (docs/methods.md §0).
+-- param: dataset  the dataset id
+SELECT technique AS system,
+       query_id,
+       correct,
+       CAST(top1_score AS DOUBLE) AS score
+FROM outcomes
+WHERE dataset = $dataset
+ORDER BY technique, query_id
