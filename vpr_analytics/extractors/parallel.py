@@ -1,17 +1,17 @@
-"""Describing many image files on every core, with a progress bar on stderr."""
+"""Describing many image files on every core, with progress on stderr (vpr_analytics/progress.py)."""
 
 from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.context
 import os
-import sys
 from collections.abc import Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from ..progress import Progress
 from .base import Extractor, read_image
 
 CHUNK = 16  # images per task
@@ -48,13 +48,15 @@ def describe_files(extractor: Extractor, paths: Sequence[Path], *, workers: int 
     """N x D float32 descriptors of `paths` (in order); VprError naming the first unreadable file."""
     workers = workers or default_workers()
     chunks = [list(paths[i:i + CHUNK]) for i in range(0, len(paths), CHUNK)]
-    bar = progress_bar(len(paths), label or extractor.name, enabled=progress)
+    bar = Progress(len(paths), f"{label or extractor.name}: describing", enabled=progress)
+    ok = False
     try:
         if workers == 1 or len(chunks) == 1:
             parts = []
             for chunk in chunks:
                 parts.append(_describe_chunk(extractor, chunk))
                 bar.update(len(chunk))
+            ok = True
             return _stack(parts)
         pool: Executor = (ThreadPoolExecutor(workers) if extractor.pool == "thread"
                           else ProcessPoolExecutor(workers, mp_context=_context(), initializer=_init_worker))
@@ -69,18 +71,11 @@ def describe_files(extractor: Extractor, paths: Sequence[Path], *, workers: int 
                 for f in futures:
                     f.cancel()
                 raise
+        ok = True
         return _stack(parts)
     finally:
-        bar.close()
+        bar.close(ok=ok)
 
 
 def _stack(parts: list[np.ndarray]) -> np.ndarray:
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
-
-
-def progress_bar(total: int, label: str, *, enabled: bool = True):  # noqa: ANN201 - tqdm's type
-    """A tqdm bar on stderr, shown only when stderr is a terminal and `enabled`."""
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=label, unit="img", file=sys.stderr, leave=False,
-                disable=not enabled or not sys.stderr.isatty(), dynamic_ncols=True)

@@ -18,6 +18,7 @@ from ..engine import Engine
 from ..errors import VprError
 from ..faults import checkpoint
 from ..lake import Lake, tables_with_dataset
+from ..progress import Progress
 from ..schema import schema
 from ..slug import slugify
 from .ground_truth import GroundTruth
@@ -69,6 +70,13 @@ def check_matrix(m: TechniqueMatrix, gt: GroundTruth) -> np.ndarray:
         q, r = np.argwhere(~finite)[0]
         raise VprError(f"{where}: {int((~finite).sum())} NaN or infinite score(s), first at query {q}, ref {r} ({sim32[q, r]})")
     return sim32
+
+
+def counted(batches: Iterator[pa.Table], bar: Progress, n_refs: int) -> Iterator[pa.Table]:
+    """`batches` as they are, counting the queries each holds on `bar`."""
+    for batch in batches:
+        yield batch
+        bar.update(batch.num_rows // max(n_refs, 1))
 
 
 def scores_batches(sim: np.ndarray, rows_per_batch: int = 1 << 22) -> Iterator[pa.Table]:
@@ -124,6 +132,7 @@ def ingest(
     wait: bool = True,
     notes: list[str] | None = None,
     top_k: int | None = None,
+    progress: bool = True,
 ) -> IngestReport:
     """Write `gt` and every technique's matrix as dataset `dataset`, all or nothing.
 
@@ -136,6 +145,7 @@ def ingest(
     the lowest ref id); outcomes are still computed from the full matrices (in numpy, in
     blocks of queries: ingest.top_k.outcomes_table), so they are exact.
     `score_stats` (min, max, count of each full vector) is written in both modes.
+    `progress`: report long writes on stderr (vpr_analytics/progress.py).
     """
     dataset = slugify(dataset, "dataset")
     notes = list(notes or [])
@@ -177,20 +187,26 @@ def ingest(
                  origin=source)
         for m, sim in zip(techniques, matrices, strict=True):
             part = {"dataset": dataset, "technique": m.technique}
-            if top_k is None:
-                tx.write_batches("scores", scores_batches(sim), origin=m.source, partition=part)
-                tx.write("score_stats", score_stats_table(sim), origin=m.source, partition=part)
-            else:
-                kept, stats = top_k_tables(sim, top_k)
-                tx.write("scores", kept, origin=m.source, partition=part)
-                tx.write("score_stats", stats, origin=m.source, partition=part)
+            with Progress(sim.shape[0], f"{dataset}/{m.technique}: writing scores", unit="queries",
+                          enabled=progress) as bar:
+                if top_k is None:
+                    tx.write_batches("scores", counted(scores_batches(sim), bar, sim.shape[1]), origin=m.source,
+                                     partition=part)
+                    tx.write("score_stats", score_stats_table(sim), origin=m.source, partition=part)
+                else:
+                    kept, stats = top_k_tables(sim, top_k)
+                    tx.write("scores", kept, origin=m.source, partition=part)
+                    tx.write("score_stats", stats, origin=m.source, partition=part)
+                    bar.update(sim.shape[0])
         checkpoint("ingest.outcomes")
         # outcomes from the matrices in memory, block by block: the same definitions as
         # sql/outcomes/outcomes.sql (which `vpr lake check --outcomes` runs over the stored
         # scores to verify them), without a second pass over Q x R rows in a query engine
-        for m, sim in zip(techniques, matrices, strict=True):
-            tx.write("outcomes", outcomes_table(sim, gt.query_ids, gt.ref_ids), origin=m.source,
-                     partition={"dataset": dataset, "technique": m.technique})
+        with Progress(len(techniques), f"{dataset}: outcomes", unit="techniques", enabled=progress) as bar:
+            for m, sim in zip(techniques, matrices, strict=True):
+                tx.write("outcomes", outcomes_table(sim, gt.query_ids, gt.ref_ids), origin=m.source,
+                         partition={"dataset": dataset, "technique": m.technique})
+                bar.update()
         if top_k is not None:
             if top_k < gt.n_refs:
                 notes.append(f"top-K storage: scores keep each query's {top_k} best of {gt.n_refs} references; "

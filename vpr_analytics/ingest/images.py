@@ -21,6 +21,7 @@ from ..extractors import create
 from ..extractors.base import Extractor
 from ..extractors.parallel import describe_files
 from ..lake import Lake
+from ..progress import Progress
 from ..slug import slugify
 from .core import IngestReport, TechniqueMatrix, existing_ground_truth, ingest
 from .descriptor_cache import ImageFile, read_cached, write_cache
@@ -150,7 +151,8 @@ def ingest_images(
         q_desc, n_q = describe_side(lake, dataset, ext, images.queries, cached, workers=workers, progress=progress)
         r_desc, n_r = describe_side(lake, dataset, ext, images.refs, cached, workers=workers, progress=progress)
         t1 = time.perf_counter()
-        sim = ext.similarity(q_desc, r_desc)
+        with Progress(None, f"{name}: matching {len(images.queries)} x {len(images.refs)}", enabled=progress):
+            sim = ext.similarity(q_desc, r_desc)
         t2 = time.perf_counter()
         n_new = n_q + n_r
         run = TechniqueRun(prefix + name, name, n_new, len(files) - n_new,
@@ -165,7 +167,7 @@ def ingest_images(
         cache[name] = ([(images.queries, q_desc), (images.refs, r_desc)], ext.params_hash, n_new)
         del q_desc, r_desc
     report = ingest(lake, dataset, gt, matrices, source=f"images {images.root}", replace_dataset=replace_dataset,
-                    wait=wait, notes=notes, top_k=top_k)
+                    wait=wait, notes=notes, top_k=top_k, progress=progress)
     del matrices
     # the ingest may have replaced the dataset, cache partition included: write what is missing or new
     stale = {name: (parts, h) for name, (parts, h, n_new) in cache.items()
