@@ -47,7 +47,7 @@ def sample_techniques(path: Path | None = None) -> list[str]:
     try:
         with np.load(path, allow_pickle=False) as z:
             folders = z["folders"].tolist()
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise VprError(f"{path}: cannot read the embedded sample ({exc}); reinstall vpr-analytics") from None
     return sorted(slugify(f, "technique") for f in folders)
 
@@ -61,7 +61,7 @@ def read_sample(path: Path | None = None) -> tuple[GroundTruth, list[TechniqueMa
             if missing:
                 raise VprError(f"{path}: not a vpr_analytics sample (no array {missing[0]!r})")
             a = {k: z[k] for k in ARRAYS}
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise VprError(f"{path}: cannot read the embedded sample ({exc}); reinstall vpr-analytics") from None
     sim = a["similarity"]
     n_tech = len(a["folders"])
@@ -83,10 +83,10 @@ def read_sample(path: Path | None = None) -> tuple[GroundTruth, list[TechniqueMa
     return gt, matrices, notes
 
 
-def ingest_sample(lake: Lake, *, wait: bool = True, top_k: int | None = None) -> IngestReport:
+def ingest_sample(lake: Lake, *, wait: bool = True, top_k: int | None = None, progress: bool = True) -> IngestReport:
     """Ingest the embedded sample as dataset `corridor`, replacing what the lake held for it."""
     gt, matrices, notes = read_sample()
     notes.append("the embedded sample: VPR-Bench's precomputed Corridor matrices (MIT licence); cite VPR-Bench "
                  "(Zaffar et al., IJCV 2021) and Corridor (Milford, IJRR 2013): see vpr_analytics/sample/README.md")
     return ingest(lake, SAMPLE_DATASET, gt, matrices, source=SAMPLE_SOURCE, replace_dataset=True, wait=wait,
-                  notes=notes, top_k=top_k)
+                  notes=notes, top_k=top_k, progress=progress)
