@@ -1,4 +1,4 @@
-"""Techniques: the docs/methods.md §1 metrics table and PR curves of every technique, per dataset."""
+"""Techniques: the metrics table (docs/methods.md §1) and PR curves of every technique, per dataset."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from .. import charts
 from ..data import ReportData
 from ..items import Entry
 
-SECTION = ("techniques", "Techniques", "Each technique alone: the docs/methods.md §1 metrics and its precision-recall curve "
-           "(score = top-1 similarity).")
+SECTION = ("techniques", "Techniques", "Each technique alone: its metrics and its precision-recall curve (score = top-1 "
+           "similarity), as docs/methods.md §1 defines them.")
 
 
 def metrics_table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFrame] | None:
@@ -39,5 +39,5 @@ def pr_curves(data: ReportData, datasets: list[str]):  # noqa: ANN201 - an altai
 
 ENTRIES = [
     Entry("pr-curves", "techniques", "PR curve of each technique", pr_curves),
-    Entry("metrics-table", "techniques", "docs/methods.md §1 metrics per technique", metrics_table, kind="table"),
+    Entry("metrics-table", "techniques", "Metrics per technique (docs/methods.md §1)", metrics_table, kind="table"),
 ]
