@@ -23,17 +23,16 @@ HEAVY = ("altair", "vl_convert", "scipy", "sklearn", "cv2", "skimage", "torch")
 # runs `vpr ARGS...` in a fresh interpreter, then writes which heavy modules got imported
 PROBE = """
 import json, sys
-HEAVY = set(%r)
-out, args = sys.argv[1], sys.argv[2:]
+heavy_names, out, args = set(sys.argv[1].split(",")), sys.argv[2], sys.argv[3:]
 from vpr_analytics.cli.main import main
 code = 0
 try:
     main(args)
 except SystemExit as exc:
     code = exc.code or 0
-heavy = sorted({m.split('.')[0] for m in sys.modules} & HEAVY)
+heavy = sorted({m.split('.')[0] for m in sys.modules} & heavy_names)
 open(out, 'w').write(json.dumps({"code": code, "heavy": heavy}))
-""" % (HEAVY,)
+"""
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +52,7 @@ def sample_lake(tmp_path_factory) -> Path:
 def test_light_commands_import_no_heavy_library(tmp_path, sample_lake, args):
     out = tmp_path / "probe.json"
     argv = [*args] if args[0].startswith("--") else ["--lake", str(sample_lake), *args]
-    done = subprocess.run([sys.executable, "-c", PROBE, str(out), *argv], capture_output=True, text=True, timeout=120)
+    done = subprocess.run([sys.executable, "-c", PROBE, ",".join(HEAVY), str(out), *argv], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     got = json.loads(out.read_text())
     assert got == {"code": 0, "heavy": []}, (args, got, done.stderr)
@@ -64,7 +63,7 @@ def test_light_commands_import_no_heavy_library(tmp_path, sample_lake, args):
 def test_a_heavy_command_does_import_what_it_needs(tmp_path, sample_lake):
     """The probe itself works: `vpr report --help` loads the report module, hence altair."""
     out = tmp_path / "probe.json"
-    subprocess.run([sys.executable, "-c", PROBE, str(out), "report", "--help"], check=True, capture_output=True,
+    subprocess.run([sys.executable, "-c", PROBE, ",".join(HEAVY), str(out), "report", "--help"], check=True, capture_output=True,
                    timeout=120)
     assert "altair" in json.loads(out.read_text())["heavy"]
 
