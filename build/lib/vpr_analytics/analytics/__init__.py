@@ -1,1 +1,0 @@
-"""Analyses over the lake: each returns tidy polars frames; display lives elsewhere."""

@@ -1,1 +1,0 @@
-"""The `vpr` command line: a thin layer over the library."""

@@ -1,1 +1,0 @@
-"""Known datasets (registry.toml, plus users' own files) and fetching them."""

@@ -1,1 +1,0 @@
-"""Offline stage: turn precomputed results, descriptors or images into lake tables."""

@@ -1,1 +1,0 @@
-"""Report sections: each module declares its entries (charts and tables) in display order."""
