@@ -43,7 +43,7 @@ def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_ex
 @format_option
 @pass_ctx
 def datasets_command(ctx: Context, fmt: str) -> None:
-    """List the datasets in the lake with their names as given at ingest, sizes and techniques."""
+    """List the datasets in the lake with their sizes and techniques."""
     frame = ctx.engine.query(
         """
         SELECT d.dataset, d.name, d.n_queries, d.n_refs, d.gt_kind, d.source,

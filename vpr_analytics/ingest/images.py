@@ -23,6 +23,7 @@ from ..extractors.image_files import check_image_sizes
 from ..extractors.parallel import describe_files
 from ..lake import Lake
 from ..limits import MAX_PIXELS
+from ..progress import Progress
 from ..slug import slugify
 from .core import IngestReport, TechniqueMatrix, check_names, existing_ground_truth, ingest, technique_ids
 from .descriptor_cache import ImageFile, read_cached, write_cache
@@ -166,7 +167,8 @@ def ingest_images(
         r_desc, n_r = describe_side(lake, dataset, ext, images.refs, cached, workers=workers, progress=progress,
                                     max_pixels=max_pixels)
         t1 = time.perf_counter()
-        sim = ext.similarity(q_desc, r_desc)
+        with Progress(None, f"{name}: matching {len(images.queries)} x {len(images.refs)}", enabled=progress):
+            sim = ext.similarity(q_desc, r_desc)
         t2 = time.perf_counter()
         n_new = n_q + n_r
         run = TechniqueRun(prefix + name, name, n_new, len(files) - n_new,
@@ -181,7 +183,8 @@ def ingest_images(
         cache[name] = ([(images.queries, q_desc), (images.refs, r_desc)], ext.params_hash, n_new)
         del q_desc, r_desc
     report = ingest(lake, dataset_name, gt, matrices, source=f"images {images.root}",
-                    replace_dataset=replace_dataset, wait=wait, notes=notes, top_k=top_k, replace_names=replace_names)
+                    replace_dataset=replace_dataset, wait=wait, notes=notes, top_k=top_k, progress=progress,
+                    replace_names=replace_names)
     del matrices
     # the ingest may have replaced the dataset, cache partition included: write what is missing or new
     stale = {name: (parts, h) for name, (parts, h, n_new) in cache.items()
