@@ -619,7 +619,7 @@ def test_7_dataset_names_with_one_slug_do_not_merge(ws):
     assert ws.run(["ingest", "matrix", ok, "-d", "café", "-t", "t", "--gt-tolerance", "0"]).code == 0
     outcome = ws.run(["ingest", "matrix", ok, "-d", "caf_", "-t", "u", "--gt-tolerance", "0"])
     assert outcome.error == (f"Error: dataset name 'caf_' gives the id caf_, which lake {ws.lake} holds for dataset "
-                             "'café'; pass --replace to replace it, or choose another name")
+                             "'café'; give that name to add to it, pass --replace to replace it, or choose another name")
     REPORT.append({"attack": "7: -d café then -d caf_", "error": outcome.error, "peak_mb": None})
     # --replace takes the id over: the dataset is replaced, not merged, and `vpr datasets` shows the new name
     assert ws.run(["ingest", "matrix", ok, "-d", "caf_", "-t", "u", "--gt-tolerance", "0", "--replace"]).code == 0
@@ -640,7 +640,7 @@ def test_7_variant_technique_name_over_another_files_technique(ws):
     assert ws.run(["ingest", "matrix", other, "-d", "d", "-t", "net_vlad", "--gt-tolerance", "0"]).code == 0
     images = ws.run(["ingest", "images", "-d", "gardens", "--data-dir", gardens(ws), "-t", "sad", "--into", "D", "-q"])
     assert images.error == (f"Error: dataset name 'D' gives the id d, which lake {ws.lake} holds for dataset 'd'; "
-                            "pass --replace to replace it, or choose another name")
+                            "give that name to add to it, pass --replace to replace it, or choose another name")
 
 
 def test_7_variant_two_names_with_one_slug_in_one_ingest(ws):

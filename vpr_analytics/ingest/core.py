@@ -169,7 +169,8 @@ def check_names(lake: Lake, dataset_name: str, technique_names: list[str], *, re
     if stored.dataset is not None and stored.dataset != dataset_name:
         if not replace:
             raise VprError(f"dataset name {dataset_name!r} gives the id {dataset}, which lake {lake.root} holds for "
-                           f"dataset {stored.dataset!r}; pass --replace to replace it, or choose another name")
+                           f"dataset {stored.dataset!r}; give that name to add to it, pass --replace to replace it, "
+                           "or choose another name")
         return True
     if keeps_dataset:
         for name in technique_names:
