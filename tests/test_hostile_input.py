@@ -376,7 +376,7 @@ def test_ground_truth_files(ws, data):
         for i, refs in enumerate(lists):
             gt[i, 0], gt[i, 1] = data.draw(gt_ids), refs
         path = ws.write("gt.npy", npy_bytes(gt))
-    ingest_matrix(ws, scores, "--gt", path, "--gt-layout", data.draw(st.sampled_from(["auto", "qr", "rq"])))
+    ingest_matrix(ws, scores, "--gt", path, "--gt-layout", data.draw(st.sampled_from(["qr", "rq"])))
 
 
 # --- descriptors (.npy/.npz/.mat) -------------------------------------------------------------

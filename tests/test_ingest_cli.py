@@ -90,7 +90,7 @@ def test_matrix_formats_with_gt_files(tmp_path, fmt):
 
 
 def test_matrix_with_tutorial_gt_layout(tmp_path):
-    # the VPR tutorial stores GThard as refs x queries: 3 refs x 2 queries here, transposed on read
+    # VPR_Tutorial's GThard is refs x queries by that format: 3 refs x 2 queries here, read as rq
     np.save(tmp_path / "s.npy", np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))
     np.savez(tmp_path / "gt.npz", GThard=np.array([[0, 0], [1, 0], [0, 1]], dtype=bool),
              GTsoft=np.ones((3, 2), dtype=bool))
@@ -165,7 +165,7 @@ def error_cases(tmp: Path) -> dict[str, tuple[list, str]]:
     matrix("qr mismatch", np.ones((3, 4)), r"matrix is 3 x 4 but the ground truth has 2 queries and 4 references",
            gt=("--gt", tmp / "gt2.npy"))
     np.save(tmp / "gtbool.npy", np.ones((3, 5), dtype=bool))
-    matrix("gt shape", np.ones((3, 4)), r"gtbool\.npy: GT matrix is 3 x 5 \(as auto\) but the scores are 3 queries x 4",
+    matrix("gt shape", np.ones((3, 4)), r"gtbool\.npy: GT matrix is 3 x 5 \(as qr\) but the scores \(--layout qr\) are 3 queries x 4",
            gt=("--gt", tmp / "gtbool.npy"))
     (tmp / "gt.csv").write_text("0,0\n1,7\n")
     matrix("gt out of range", np.ones((3, 4)), r"gt\.csv: ref id 7 is out of range 0\.\.3", gt=("--gt", tmp / "gt.csv"))

@@ -106,24 +106,33 @@ def test_boolean_gt_layouts(tmp_path):
     np.save(tmp_path / "qr.npy", GT_QR)
     np.save(tmp_path / "rq.npy", GT_QR.T)
     np.savez(tmp_path / "tutorial.npz", GThard=GT_QR.T, GTsoft=GT_QR.T | True)
-    notes: list[str] = []
-    for name, layout in (("qr.npy", "auto"), ("qr.npy", "qr"), ("rq.npy", "auto"), ("rq.npy", "rq"),
-                         ("tutorial.npz", "auto")):
-        gt = read_ground_truth(tmp_path / name, 2, 3, layout=layout, notes=notes)
+    # stated layouts; a VPR_Tutorial file (GThard) is refs x queries by its format unless stated otherwise
+    for name, layout in (("qr.npy", None), ("qr.npy", "qr"), ("rq.npy", "rq"), ("tutorial.npz", None),
+                         ("tutorial.npz", "rq")):
+        gt = read_ground_truth(tmp_path / name, 2, 3, layout=layout)
         assert gt.lists() == [[0], [1, 2]], (name, layout)
-    assert sum("refs x queries; transposed" in n for n in notes) == 2
     gt = read_ground_truth(tmp_path / "tutorial.npz", 2, 3, key="GTsoft")
     assert gt.lists() == [[0, 1, 2], [0, 1, 2]]
-    with pytest.raises(VprError, match=r"qr\.npy: GT matrix is 3 x 2 \(as rq\) but the scores are 2 queries x 3 refs"):
+    # a plain matrix follows the score matrix's layout
+    assert read_ground_truth(tmp_path / "rq.npy", 2, 3, scores_layout="rq").lists() == [[0], [1, 2]]
+    with pytest.raises(VprError, match=r"qr\.npy: GT matrix is 2 x 3 but the scores \(--layout qr\) are 2 queries x 3 "
+                                       r"refs, so as --gt-layout rq \(refs x queries\) the GT should be 3 x 2: it "
+                                       r"fits only transposed"):
         read_ground_truth(tmp_path / "qr.npy", 2, 3, layout="rq")
+    # R x Q given as qr: refused with both shapes and both flags, never transposed silently
+    with pytest.raises(VprError, match=r"rq\.npy: GT matrix is 3 x 2 .* fits only transposed.*--layout qr\|rq "
+                                       r"for the score matrix, --gt-layout qr\|rq for the GT"):
+        read_ground_truth(tmp_path / "rq.npy", 2, 3)
+    with pytest.raises(VprError, match="--gt-layout auto is no longer accepted"):
+        read_ground_truth(tmp_path / "rq.npy", 2, 3, layout="auto")
 
 
-def test_square_gt_is_ambiguous(tmp_path):
-    # 2 x 2: auto reads queries x refs and says so; rq transposes
+def test_square_gt_takes_the_stated_layout(tmp_path):
+    # 2 x 2: qr (the default for a plain matrix) reads rows as queries; rq transposes
     np.save(tmp_path / "sq.npy", np.array([[0, 1], [0, 0]], dtype=np.uint8))
     notes: list[str] = []
     assert read_ground_truth(tmp_path / "sq.npy", 2, 2, notes=notes).lists() == [[1], []]
-    assert "square 2 x 2 GT matrix read as queries x refs" in notes[0]
+    assert notes == []
     assert read_ground_truth(tmp_path / "sq.npy", 2, 2, layout="rq").lists() == [[], [0]]
     np.save(tmp_path / "two.npy", np.array([[0, 2], [0, 0]]))
     with pytest.raises(VprError, match="only 0/1 or True/False"):

@@ -14,6 +14,7 @@ from ..errors import VprError
 from ..extractors import DEFAULT_TECHNIQUES
 from ..ingest.top_k import check_top_k
 from .common import Context, emit, format_option, note, pass_ctx
+from .gt_options import positions_options
 from .ingest import top_k_option
 
 DEFAULT_DATA_DIR = "data/raw"
@@ -66,13 +67,15 @@ def parse_params(items: tuple[str, ...], weights: Path | None) -> dict[str, dict
 @click.option("--no-cache", is_flag=True, help="Describe every image again, ignoring cached descriptors.")
 @click.option("--replace-dataset", is_flag=True, help="Replace everything the lake holds for the dataset.")
 @top_k_option
+@positions_options
 @registry_option
 @quiet_option
 @format_option
 @pass_ctx
 def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tuple[str, ...], techniques: str | None,
                    params: tuple[str, ...], weights: Path | None, prefix: str, into: str | None, workers: int | None,
-                   no_cache: bool, replace_dataset: bool, top_k: int | None, registry_files: tuple[Path, ...],
+                   no_cache: bool, replace_dataset: bool, top_k: int | None, query_positions: Path | None,
+                   ref_positions: Path | None, radius: float | None, registry_files: tuple[Path, ...],
                    quiet: bool, fmt: str) -> None:
     """Describe a registered dataset's images with each technique and ingest the similarity matrices."""
     from ..ingest.images import ingest_images
@@ -84,7 +87,7 @@ def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tu
         ctx.lake, entry, data_dir or default_data_dir(), technique_list(technique, techniques),
         overrides=parse_params(params, weights), prefix=prefix, dataset=into, workers=workers,
         progress=not quiet, use_cache=not no_cache, replace_dataset=replace_dataset, wait=not ctx.no_wait,
-        top_k=top_k,
+        top_k=top_k, query_positions=query_positions, ref_positions=ref_positions, radius=radius,
     )
     for text in report.notes:
         note(text)

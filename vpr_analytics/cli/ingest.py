@@ -6,19 +6,12 @@ from pathlib import Path
 
 import click
 
-from ..errors import VprError
 from ..ingest.core import IngestReport, TechniqueMatrix, ingest
-from ..ingest.ground_truth import GroundTruth
-from ..ingest.readers import (
-    GT_LAYOUTS,
-    finite_or_error,
-    read_descriptors,
-    read_ground_truth,
-    read_matrix,
-    to_similarity,
-)
+from ..ingest.protocol import GtRequest
+from ..ingest.readers import read_descriptors
 from ..ingest.top_k import check_top_k
 from .common import Context, note, pass_ctx
+from .gt_options import gt_request_options, layout_option
 
 PathArg = click.Path(path_type=Path)
 
@@ -28,34 +21,11 @@ def ingest_group() -> None:
     """Turn precomputed results, descriptors or images into lake tables."""
 
 
-def gt_options(f):  # type: ignore[no-untyped-def]
-    """--gt / --gt-tolerance / --gt-layout / --gt-key, shared by `matrix` and `descriptors`."""
-    f = click.option("--gt-key", default=None, help="Array of a .npz GT file (default: the single one, else GThard).")(f)
-    f = click.option("--gt-layout", type=click.Choice(GT_LAYOUTS), default="auto", show_default=True,
-                     help="Boolean GT matrix as queries x refs (qr), refs x queries (rq), or auto: "
-                          "R x Q is transposed, square is taken as qr.")(f)
-    f = click.option("--gt-tolerance", type=click.IntRange(min=0), default=None,
-                     help="No GT file: query i matches refs i-N..i+N (aligned sequences).")(f)
-    f = click.option("--gt", "gt_path", type=PathArg, default=None,
-                     help="GT: VPR-Bench .npy, boolean matrix .npy/.npz, or CSV of query_id,ref_id pairs.")(f)
-    return f
-
-
 top_k_option = click.option(
     "--top-k", "top_k", type=int, default=None, metavar="K",
     help="Keep only each query's K best references in `scores` (similarity desc, ties to the lowest "
          "ref id); outcomes still come from the full matrix, and score_stats keeps each query's "
          "min/max/count. Default: the full matrix.")
-
-
-def build_gt(gt_path: Path | None, tolerance: int | None, layout: str, key: str | None,
-             n_queries: int, n_refs: int, notes: list[str]) -> GroundTruth:
-    if (gt_path is None) == (tolerance is None):
-        raise VprError("give exactly one of --gt FILE and --gt-tolerance N")
-    if tolerance is not None:
-        return GroundTruth.tolerance(n_queries, n_refs, tolerance)
-    assert gt_path is not None
-    return read_ground_truth(gt_path, n_queries, n_refs, layout=layout, key=key, notes=notes)
 
 
 def report(rep: IngestReport) -> None:
@@ -86,26 +56,20 @@ def vprbench_command(ctx: Context, root: Path, dataset: str, techniques: tuple[s
 @click.argument("scores", type=PathArg)
 @click.option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
 @click.option("--technique", "-t", required=True, help="Technique id (stored as its slug).")
-@gt_options
-@click.option("--key", default=None, help="Array of a .npz SCORES file (default: the single one).")
+@layout_option("qr")
+@gt_request_options
+@click.option("--key", default=None, help="Array of a .npz or variable of a .mat SCORES file (default: the single one).")
 @click.option("--distance", is_flag=True, help="SCORES are distances (smaller = more similar): negate them.")
 @top_k_option
 @pass_ctx
-def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, gt_path: Path | None,
-                   gt_tolerance: int | None, gt_layout: str, gt_key: str | None, key: str | None,
-                   distance: bool, top_k: int | None) -> None:
-    """Ingest one technique's Q x R score matrix (.npy, .npz, .csv, .parquet)."""
+def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, layout: str, gt: GtRequest,
+                   key: str | None, distance: bool, top_k: int | None) -> None:
+    """Ingest one technique's score matrix (.npy, .npz, .mat, .csv, .parquet), Q x R or, with --layout rq, R x Q."""
+    from ..ingest.matrices import MatrixFile, ingest_matrix_files
+
     check_top_k(top_k)
-    matrix = read_matrix(scores, key)
-    finite_or_error(matrix, scores, "scores")
-    sim, conversion = to_similarity(matrix, distance=distance)
-    notes: list[str] = []
-    gt = build_gt(gt_path, gt_tolerance, gt_layout, gt_key, sim.shape[0], sim.shape[1], notes)
-    descriptor = f"similarity matrix from {scores.name}" + (f" ({conversion})" if conversion else "")
-    tm = TechniqueMatrix(technique, sim, source=str(scores), descriptor=descriptor,
-                         params={"key": key, "distance": distance})
-    report(ingest(ctx.lake, dataset, gt, [tm], source=str(scores), replace_dataset=False,
-                  wait=not ctx.no_wait, notes=notes, top_k=top_k))
+    report(ingest_matrix_files(ctx.lake, dataset, [MatrixFile(technique, scores, key)], gt, layout=layout,
+                               distance=distance, top_k=top_k, wait=not ctx.no_wait, source=str(scores)))
 
 
 @ingest_group.command("descriptors")
@@ -113,30 +77,32 @@ def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, gt_
 @click.option("--technique", "-t", required=True, help="Technique id (stored as its slug).")
 @click.option("--queries", "queries", type=PathArg, required=True, help="Query descriptors, Q x D (.npy, .npz, .mat).")
 @click.option("--refs", "refs", type=PathArg, required=True, help="Reference descriptors, R x D (.npy, .npz, .mat).")
-@gt_options
+@gt_request_options
 @click.option("--metric", type=click.Choice(["cosine", "l2"]), default="cosine", show_default=True,
               help="cosine similarity, or l2 = minus the Euclidean distance.")
 @click.option("--key", default=None, help="Variable of .npz/.mat descriptor files (default: the single one).")
 @top_k_option
 @pass_ctx
 def descriptors_command(ctx: Context, dataset: str, technique: str, queries: Path, refs: Path,
-                        gt_path: Path | None, gt_tolerance: int | None, gt_layout: str, gt_key: str | None,
-                        metric: str, key: str | None, top_k: int | None) -> None:
+                        gt: GtRequest, metric: str, key: str | None, top_k: int | None) -> None:
     """Ingest a technique from query and reference descriptors (similarity computed in blocks)."""
     check_top_k(top_k)
     from ..ingest.descriptors import similarity_matrix
+    from ..ingest.matrices import apply_soft_mask, positions_rows
+    from ..ingest.protocol import build_ground_truth
 
     q = read_descriptors(queries, key)
     r = read_descriptors(refs, key)
     sim = similarity_matrix(q, r, metric=metric, query_source=queries, ref_source=refs)
-    notes: list[str] = []
-    gt = build_gt(gt_path, gt_tolerance, gt_layout, gt_key, sim.shape[0], sim.shape[1], notes)
+    built = build_ground_truth(gt, sim.shape[0], sim.shape[1])
     conversion = "cosine similarity" if metric == "cosine" else "l2 distance negated"
     tm = TechniqueMatrix(technique, sim, source=f"{queries} | {refs}",
                          descriptor=f"descriptors {queries.name} x {refs.name}, {conversion}",
                          params={"metric": metric, "key": key, "dim": int(q.shape[1])})
-    report(ingest(ctx.lake, dataset, gt, [tm], source=f"{queries} | {refs}", replace_dataset=False,
-                  wait=not ctx.no_wait, notes=notes, top_k=top_k))
+    masked = apply_soft_mask(built, tm)
+    report(ingest(ctx.lake, dataset, built.gt, [tm], source=f"{queries} | {refs}", replace_dataset=False,
+                  wait=not ctx.no_wait, notes=built.notes + ([masked] if masked else []), top_k=top_k,
+                  protocol=built.protocol, positions=positions_rows(built, dataset)))
 
 
 def register(group: click.Group) -> None:

@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "vpr_analytics.cli.fusion",
     "vpr_analytics.cli.switchhit",
     "vpr_analytics.cli.images",
+    "vpr_analytics.cli.ingest_formats",
     "vpr_analytics.cli.report",
     "vpr_analytics.cli.voting",
 ]

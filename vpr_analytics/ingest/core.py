@@ -21,6 +21,7 @@ from ..lake import Lake, tables_with_dataset
 from ..schema import schema
 from ..slug import slugify
 from .ground_truth import GroundTruth
+from .protocol import Protocol
 from .top_k import check_top_k, outcomes_table, score_stats_table, top_k_tables
 
 CORE_TABLES = ("datasets", "ground_truth", "techniques", "scores", "outcomes")
@@ -37,6 +38,7 @@ class TechniqueMatrix:
     encode_seconds: float | None = None
     match_seconds: float | None = None
     params: dict[str, Any] = field(default_factory=dict)
+    soft_masked: bool | None = None  # GTsoft-only pairs set to the matrix minimum (--gt-soft mask)
 
 
 @dataclass
@@ -98,6 +100,7 @@ def _technique_row(dataset: str, m: TechniqueMatrix, top_k: int | None = None) -
         "match_seconds": m.match_seconds,
         "params": json.dumps(m.params, sort_keys=True, default=str),
         "top_k": top_k,
+        "soft_masked": m.soft_masked,
     }
 
 
@@ -124,6 +127,8 @@ def ingest(
     wait: bool = True,
     notes: list[str] | None = None,
     top_k: int | None = None,
+    protocol: Protocol | None = None,
+    positions: pa.Table | None = None,
 ) -> IngestReport:
     """Write `gt` and every technique's matrix as dataset `dataset`, all or nothing.
 
@@ -136,6 +141,12 @@ def ingest(
     the lowest ref id); outcomes are still computed from the full matrices (in numpy, in
     blocks of queries: ingest.top_k.outcomes_table), so they are exact.
     `score_stats` (min, max, count of each full vector) is written in both modes.
+
+    `protocol` (how the GT was built: variant, tolerance, radius, frame alignment) goes
+    into the `datasets` row, the tolerance detected when the GT is exactly "same index
+    +- n"; `positions` (rows of the `positions` table) are written in the same transaction.
+    Adding techniques to a dataset keeps what its row already says where `protocol` is
+    silent, and refuses a different GT variant.
     """
     dataset = slugify(dataset, "dataset")
     notes = list(notes or [])
@@ -149,6 +160,7 @@ def ingest(
     for m, tid in zip(techniques, ids, strict=True):
         m.technique = tid
     matrices = [check_matrix(m, gt) for m in techniques]
+    protocol = (protocol or Protocol()).completed(gt)
 
     with lake.transaction(wait=wait) as tx:
         if not replace_dataset:
@@ -159,6 +171,8 @@ def ingest(
                     f"({old.n_queries} x {old.n_refs}); re-ingest the whole dataset to replace it"
                 )
             replace_dataset = old is None
+            if old is not None:
+                protocol = merged_protocol(lake, dataset, protocol)
         if replace_dataset:
             for table in tables_with_dataset():
                 tx.replace(table, dataset=dataset)
@@ -170,8 +184,11 @@ def ingest(
                 tx.replace(table, dataset=dataset)
         tx.write("datasets", pa.Table.from_pylist([{
             "dataset": dataset, "n_queries": gt.n_queries, "n_refs": gt.n_refs, "source": source,
-            "gt_kind": gt.kind, "ingested_at": datetime.now(UTC),
+            "gt_kind": gt.kind, "ingested_at": datetime.now(UTC), **protocol.row(),
         }]), origin=source)
+        if positions is not None:
+            tx.replace("positions", dataset=dataset)
+            tx.write("positions", positions, origin=source)
         tx.write("ground_truth", gt.to_arrow(dataset), origin=gt.source)
         tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m, top_k) for m in techniques]),
                  origin=source)
@@ -197,3 +214,23 @@ def ingest(
                              f"outcomes come from the full matrices")
         rows = dict(tx.rows)
     return IngestReport(dataset, gt.n_queries, gt.n_refs, ids, rows, notes)
+
+
+def merged_protocol(lake: Lake, dataset: str, new: Protocol) -> Protocol:
+    """`new`, with the dataset's recorded values where `new` has none; a different GT variant is refused."""
+    with Engine(lake.root) as eng:
+        rows = eng.query("SELECT gt_variant, gt_tolerance, gt_radius, frame_aligned FROM datasets "
+                         "WHERE dataset = $d", {"d": dataset}).to_dicts()
+    if not rows:
+        return new
+    old = rows[0]
+    if old["gt_variant"] is not None and old["gt_variant"] != new.gt_variant:
+        raise VprError(f"dataset {dataset} was ingested with GT variant {old['gt_variant']} (--gt-soft "
+                       f"{'mask' if old['gt_variant'] == 'soft_mask' else 'ignore'}); ingest every technique of a "
+                       "dataset with the same variant, or the whole dataset again")
+    return Protocol(
+        new.gt_variant,
+        new.gt_tolerance if new.gt_tolerance is not None else old["gt_tolerance"],
+        new.gt_radius if new.gt_radius is not None else old["gt_radius"],
+        True if (new.frame_aligned or old["frame_aligned"]) else new.frame_aligned,
+    )

@@ -25,6 +25,8 @@ from ..slug import slugify
 from .core import IngestReport, TechniqueMatrix, existing_ground_truth, ingest
 from .descriptor_cache import ImageFile, read_cached, write_cache
 from .ground_truth import GroundTruth
+from .positions import positions_table
+from .protocol import GtRequest, build_ground_truth
 from .readers import read_ground_truth
 
 
@@ -124,11 +126,16 @@ def ingest_images(
     replace_dataset: bool = False,
     wait: bool = True,
     top_k: int | None = None,
+    query_positions: Path | None = None,
+    ref_positions: Path | None = None,
+    radius: float | None = None,
 ) -> tuple[IngestReport, list[TechniqueRun]]:
     """Describe and match the dataset's images with each technique and ingest the matrices.
 
     Techniques are added to (or replace their namesakes in) the lake's dataset when its
-    GT is the same; `replace_dataset` replaces the whole dataset instead.
+    GT is the same; `replace_dataset` replaces the whole dataset instead. With
+    `query_positions` and `ref_positions` the GT is the refs within `radius` metres
+    (default 25) instead of the registry's rule, and the positions are stored.
     """
     if not techniques:
         raise VprError("no technique given (e.g. --techniques hog,cohog,sad)")
@@ -136,7 +143,16 @@ def ingest_images(
     extractors = make_extractors(entry, techniques, overrides or {})
     images = image_set(entry, Path(data_dir))
     notes: list[str] = []
-    gt = ground_truth(entry, images.root, len(images.queries), len(images.refs), notes)
+    protocol, positions = None, None
+    if query_positions is not None or ref_positions is not None or radius is not None:
+        built = build_ground_truth(GtRequest(query_positions=query_positions, ref_positions=ref_positions,
+                                             radius=radius), len(images.queries), len(images.refs),
+                                   query_names=[f.name for f in images.queries], ref_names=[f.name for f in images.refs])
+        gt, protocol, notes = built.gt, built.protocol, built.notes
+        positions = positions_table(dataset, *built.positions) if built.positions else None
+        notes.append(f"{entry.name}: GT from positions instead of the registry's rule ({entry.gt_rule})")
+    else:
+        gt = ground_truth(entry, images.root, len(images.queries), len(images.refs), notes)
     if not replace_dataset:
         old = existing_ground_truth(lake, dataset)
         if old is not None and not old.same_pairs(gt):
@@ -165,7 +181,7 @@ def ingest_images(
         cache[name] = ([(images.queries, q_desc), (images.refs, r_desc)], ext.params_hash, n_new)
         del q_desc, r_desc
     report = ingest(lake, dataset, gt, matrices, source=f"images {images.root}", replace_dataset=replace_dataset,
-                    wait=wait, notes=notes, top_k=top_k)
+                    wait=wait, notes=notes, top_k=top_k, protocol=protocol, positions=positions)
     del matrices
     # the ingest may have replaced the dataset, cache partition included: write what is missing or new
     stale = {name: (parts, h) for name, (parts, h, n_new) in cache.items()

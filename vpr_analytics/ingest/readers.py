@@ -15,11 +15,12 @@ import pyarrow as pa
 
 from ..errors import VprError
 from .ground_truth import GroundTruth
+from .layout import LAYOUTS, gt_to_query_rows
 from .safe_pickle import load_npy, load_npz
 
-MATRIX_SUFFIXES = (".npy", ".npz", ".csv", ".parquet")
+MATRIX_SUFFIXES = (".npy", ".npz", ".csv", ".parquet", ".mat")
 DESCRIPTOR_SUFFIXES = (".npy", ".npz", ".mat")
-GT_LAYOUTS = ("auto", "qr", "rq")
+GT_LAYOUTS = LAYOUTS  # stated, never guessed (docs/methods.md §11); `auto` is refused
 
 
 def _existing(path: Path | str, kinds: tuple[str, ...], what: str) -> tuple[Path, str]:
@@ -71,12 +72,14 @@ def _numeric_2d(a: np.ndarray, source: Path | str, what: str) -> np.ndarray:
 # --- similarity matrices ------------------------------------------------------------------
 
 def read_matrix(path: Path | str, key: str | None = None) -> np.ndarray:
-    """A Q x R score matrix from .npy, .npz (`key` or the single array), .csv or .parquet."""
+    """A score matrix, as stored, from .npy, .npz or MATLAB .mat (`key` or the single array), .csv or .parquet."""
     path, suffix = _existing(path, MATRIX_SUFFIXES, "score matrix")
     if suffix == ".npy":
         a = load_npy(path)
     elif suffix == ".npz":
         a = pick_key(load_npz(path), key, path)
+    elif suffix == ".mat":
+        a = _read_mat(path, key)
     elif suffix == ".csv":
         a = _csv_matrix(path)
     else:
@@ -230,26 +233,34 @@ def _integer(x: object) -> int:
     return int(v)
 
 
-def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: str = "auto",
-                      key: str | None = None, notes: list[str] | None = None) -> GroundTruth:
-    """GT for a Q x R matrix from a VPR-Bench .npy, a boolean matrix (.npy/.npz) or a pairs CSV.
+def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: str | None = None,
+                      key: str | None = None, notes: list[str] | None = None,
+                      scores_layout: str = "qr") -> GroundTruth:
+    """GT for a Q x R matrix from a VPR-Bench .npy, a boolean matrix (.npy/.npz/.mat) or a pairs CSV.
 
-    `layout` says how a boolean matrix is laid out: `qr` (queries x refs), `rq` (refs x
-    queries, the GThard/GTsoft layout of the popular VPR tutorial), or `auto`: R x Q with
-    Q != R is transposed, a square matrix is taken as `qr` (with a note).
+    `layout` states how a boolean matrix is laid out: `qr` (queries x refs) or `rq` (refs x
+    queries). None: `rq` for a VPR_Tutorial file (GThard / GTsoft, R x Q by that format),
+    else `scores_layout`, the layout the score matrix was stated in. A matrix that fits
+    only transposed is refused (docs/methods.md §11).
     """
-    if layout not in GT_LAYOUTS:
-        raise VprError(f"--gt-layout must be one of {', '.join(GT_LAYOUTS)}, got {layout!r}")
-    path, suffix = _existing(path, (".npy", ".npz", ".csv"), "ground truth")
+    path, suffix = _existing(path, (".npy", ".npz", ".csv", ".mat"), "ground truth")
     if suffix == ".csv":
         return _pairs_csv(path, n_queries, n_refs)
-    a = load_npy(path) if suffix == ".npy" else pick_key(load_npz(path), key, path, prefer=("GThard", "gt"))
+    tutorial = False
+    if suffix == ".npy":
+        a = load_npy(path)
+    else:
+        from .tutorial import pick_gt_array
+
+        a, tutorial = pick_gt_array(path, suffix, key)
     if a.dtype.hasobject:
         return vprbench_ground_truth(a, n_refs, str(path))
-    return _boolean_gt(a, path, n_queries, n_refs, layout, notes if notes is not None else [])
+    stated = layout if layout is not None else ("rq" if tutorial else scores_layout)
+    return _boolean_gt(a, path, n_queries, n_refs, stated, notes if notes is not None else [], scores_layout)
 
 
-def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: str, notes: list[str]) -> GroundTruth:
+def boolean_matrix(a: np.ndarray, path: Path | str) -> np.ndarray:
+    """`a` as a 2-D boolean GT matrix (0/1 or True/False values), else a VprError."""
     if a.ndim != 2:
         raise VprError(f"{path}: a ground-truth matrix must be 2-D, got shape {a.shape}")
     if a.dtype != np.bool_:
@@ -259,19 +270,12 @@ def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: 
         if not np.isin(a, (0, 1)).all():
             raise VprError(f"{path}: a ground-truth matrix must hold only 0/1 or True/False values")
         a = a.astype(bool)
-    want, flipped = (n_queries, n_refs), (n_refs, n_queries)
-    if layout == "auto":
-        if a.shape == want and want == flipped:
-            notes.append(f"{path}: square {a.shape[0]} x {a.shape[1]} GT matrix read as queries x refs "
-                         "(pass --gt-layout rq if it is refs x queries)")
-        elif a.shape == flipped and want != flipped:
-            notes.append(f"{path}: GT matrix is {a.shape[0]} x {a.shape[1]} = refs x queries; transposed")
-            a = a.T
-    elif layout == "rq":
-        a = a.T
-    if a.shape != want:
-        raise VprError(f"{path}: GT matrix is {a.shape[0]} x {a.shape[1]} (as {layout}) but the scores are "
-                       f"{n_queries} queries x {n_refs} refs")
+    return a
+
+
+def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: str, notes: list[str],
+                scores_layout: str | None = None) -> GroundTruth:
+    a = gt_to_query_rows(boolean_matrix(a, path), layout, n_queries, n_refs, path, scores_layout)
     return GroundTruth.from_matrix(a, kind="boolean_matrix", source=str(path))
 
 
@@ -309,28 +313,7 @@ def read_descriptors(path: Path | str, key: str | None = None) -> np.ndarray:
 
 
 def _read_mat(path: Path, key: str | None) -> np.ndarray:
-    import scipy.io
+    """The variable `key` (or the single one) of a MATLAB .mat file (v5/v7, or v7.3 with h5py)."""
+    from .matlab import load_mat
 
-    try:
-        data = scipy.io.loadmat(path)
-    except NotImplementedError:  # scipy: "Please use HDF reader for matlab v7.3 files"
-        return _read_mat_v73(path, key)
-    except Exception as exc:  # scipy decoding hostile bytes: MatReadError, zlib.error, ValueError, ...
-        raise VprError(f"{path}: not a readable MATLAB .mat file ({type(exc).__name__}: {_first_line(exc)})") from None
-    arrays = {k: v for k, v in data.items() if not k.startswith("__") and isinstance(v, np.ndarray)}
-    return pick_key(arrays, key, path)
-
-
-def _read_mat_v73(path: Path, key: str | None) -> np.ndarray:
-    try:
-        import h5py  # type: ignore[import-not-found]
-    except ImportError:
-        raise VprError(f"{path}: is a MATLAB v7.3 (HDF5) file, which needs h5py (pip install h5py), "
-                       "or save it with MATLAB's -v7 option") from None
-    try:
-        with h5py.File(path, "r") as fh:
-            arrays = {k: v for k, v in fh.items() if isinstance(v, h5py.Dataset)}
-            chosen = pick_key(arrays, key, path)  # type: ignore[arg-type]
-            return np.asarray(chosen[()]).T  # MATLAB is column-major: h5py sees the dimensions reversed
-    except OSError as exc:
-        raise VprError(f"{path}: not a readable MATLAB v7.3 file ({exc})") from None
+    return pick_key(load_mat(path), key, path)

@@ -1,0 +1,188 @@
+"""VPR_Tutorial's files: ground truth GThard / GTsoft and score matrices S (R x Q).
+
+VPR_Tutorial (Schubert et al.) writes S = DB x Q (rows are references) and boolean
+GThard and GTsoft of the same R x Q shape, in an .npz (keys GThard, GTsoft) or a MATLAB
+.mat (variables GThard / GTsoft, or one struct variable such as `GT` with those fields).
+Correct = the top-1 is in GThard. With `--gt-soft mask`, pairs in GTsoft but not in GThard
+are "don't care": their similarity is replaced by the minimum of the whole matrix, as
+VPR_Tutorial's evaluation does (docs/methods.md §11).
+
+`vpr ingest tutorial PATH` takes one file holding S and the GT, or a folder holding a GT
+file and one or more score files named `S.*` or `S_<technique>.*`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import VprError
+from ..lake import Lake
+from .layout import gt_to_query_rows
+from .readers import MATRIX_SUFFIXES, boolean_matrix, pick_key
+from .safe_pickle import load_npz
+
+if TYPE_CHECKING:
+    from .core import IngestReport
+
+HARD, SOFT = "GThard", "GTsoft"
+SOFT_MODES = ("ignore", "mask")
+GT_SUFFIXES = (".npz", ".mat")
+SCORE_KEY = "S"
+
+
+def gt_file_arrays(path: Path, suffix: str) -> dict[str, np.ndarray]:
+    """Every array of an .npz or .mat GT file (struct fields as STRUCT.FIELD)."""
+    if suffix == ".npz":
+        return load_npz(path)
+    from .matlab import load_mat
+
+    return load_mat(path)
+
+
+def find_name(arrays: dict[str, np.ndarray], name: str, source: Path | str) -> str | None:
+    """`name` itself, else the one struct field of that name (e.g. GT.GThard), else None."""
+    if name in arrays:
+        return name
+    fields = sorted(n for n in arrays if n.rsplit(".", 1)[-1] == name)
+    if len(fields) > 1:
+        raise VprError(f"{source}: several variables hold {name} ({', '.join(fields)}); choose one with --gt-key")
+    return fields[0] if fields else None
+
+
+def pick_gt_array(path: Path, suffix: str, key: str | None) -> tuple[np.ndarray, bool]:
+    """The GT array of an .npz / .mat file, and whether the file is in VPR_Tutorial's format.
+
+    `key` names the array (a struct field may be named without its struct, e.g. GTsoft);
+    without it: GThard, else the single array, else `gt`.
+    """
+    arrays = gt_file_arrays(path, suffix)
+    hard = find_name(arrays, HARD, path)
+    if key is not None:
+        name = find_name(arrays, key, path)
+        return (arrays[name] if name is not None else pick_key(arrays, key, path)), hard is not None
+    if hard is not None:
+        return arrays[hard], True
+    return pick_key(arrays, None, path, prefer=("gt",)), False
+
+
+def soft_only(path: Path, hard: np.ndarray, n_queries: int, n_refs: int, *, layout: str | None,
+              scores_layout: str) -> np.ndarray:
+    """The Q x R pairs in GTsoft but not in `hard` (the Q x R GThard matrix), read from `path`."""
+    suffix = path.suffix.lower()
+    if suffix not in GT_SUFFIXES:
+        raise VprError(f"{path}: --gt-soft mask needs a VPR_Tutorial GT file (.npz or .mat holding {SOFT})")
+    arrays = gt_file_arrays(path, suffix)
+    name = find_name(arrays, SOFT, path)
+    if name is None:
+        shown = ", ".join(sorted(arrays)) or "nothing"
+        raise VprError(f"{path}: --gt-soft mask needs {SOFT}, but the file holds: {shown}")
+    stated = layout if layout is not None else "rq"
+    soft = gt_to_query_rows(boolean_matrix(np.asarray(arrays[name]), f"{path} ({name})"), stated,
+                            n_queries, n_refs, f"{path} ({name})", scores_layout)
+    return soft & ~hard
+
+
+def mask_soft(similarity: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, int]:
+    """`similarity` (Q x R) with the `pairs` set to the minimum of the whole matrix; how many were set."""
+    n = int(pairs.sum())
+    if n == 0:
+        return similarity, 0
+    out = np.array(similarity, copy=True)
+    out[pairs] = similarity.min()
+    return out, n
+
+
+# --- `vpr ingest tutorial`: locating S and the GT -------------------------------------------------
+
+@dataclass
+class TutorialFiles:
+    gt: Path
+    scores: dict[str, Path]  # technique id ("" = named by --technique) -> score file (S is the
+    # variable `S` of a file that also holds the GT)
+
+
+def _holds_gt(path: Path) -> bool:
+    try:
+        return find_name(gt_file_arrays(path, path.suffix.lower()), HARD, path) is not None
+    except VprError:
+        return False
+
+
+def locate(path: Path) -> TutorialFiles:
+    """The GT file and score file(s) of a VPR_Tutorial output: one file, or a folder."""
+    if not path.exists():
+        raise VprError(f"{path}: no such file or folder")
+    if path.is_file():
+        suffix = path.suffix.lower()
+        if suffix not in GT_SUFFIXES:
+            raise VprError(f"{path}: a single VPR_Tutorial file must be .npz or .mat holding {SCORE_KEY}, "
+                           f"{HARD} (and {SOFT}); pass the folder to read S and the GT from separate files")
+        return TutorialFiles(gt=path, scores={"": path})
+    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in MATRIX_SUFFIXES)
+    gts = [p for p in files if p.suffix.lower() in GT_SUFFIXES and _holds_gt(p)]
+    if not gts:
+        raise VprError(f"{path}: no ground truth: expected an .npz or .mat file holding {HARD} "
+                       f"(e.g. GT.npz or gt.mat), found: {', '.join(p.name for p in files) or 'no array file'}")
+    if len(gts) > 1:
+        raise VprError(f"{path}: several files hold {HARD} ({', '.join(p.name for p in gts)}); "
+                       "pass the file holding S and the GT, or keep one GT file in the folder")
+    scores: dict[str, Path] = {}
+    for p in files:
+        stem = p.stem
+        if stem.lower() == SCORE_KEY.lower():
+            tid = ""
+        elif stem[:2].lower() == "s_" and len(stem) > 2:
+            tid = stem[2:]
+        else:
+            continue
+        if tid in scores:
+            raise VprError(f"{path}: {scores[tid].name} and {p.name} both give scores of "
+                           f"{'the technique' if not tid else tid}; keep one")
+        scores[tid] = p
+    if not scores:
+        if _holds_score(gts[0]):
+            return TutorialFiles(gt=gts[0], scores={"": gts[0]})
+        raise VprError(f"{path}: no score matrix: expected S.npy (or S.npz, S.mat, S.csv, S.parquet) or one "
+                       f"S_<technique>.* file per technique, found: {', '.join(p.name for p in files)}")
+    return TutorialFiles(gt=gts[0], scores=scores)
+
+
+def _holds_score(path: Path) -> bool:
+    try:
+        return SCORE_KEY in gt_file_arrays(path, path.suffix.lower())
+    except VprError:
+        return False
+
+
+def ingest_tutorial(lake: Lake, path: Path | str, dataset: str, technique: str | None, *,
+                    layout: str = "rq", gt_layout: str | None = None, soft: str = "ignore",
+                    key: str | None = None, distance: bool = False, frame_aligned: bool = False,
+                    top_k: int | None = None, wait: bool = True) -> IngestReport:
+    """Ingest a VPR_Tutorial output (a file holding S and the GT, or a folder; see `locate`).
+
+    S is R x Q (`layout` rq) unless stated otherwise; GThard decides correctness, and with
+    `soft` = "mask" GTsoft-only pairs are set to the matrix minimum. Techniques come from
+    the file names `S_<technique>.*`; a plain `S` needs `technique`.
+    """
+    from .matrices import MatrixFile, ingest_matrix_files
+    from .protocol import GtRequest
+
+    path = Path(path)
+    found = locate(path)
+    files = []
+    for tid, score_path in sorted(found.scores.items()):
+        if tid and technique is not None and len(found.scores) > 1:
+            raise VprError(f"{path}: --technique names a single score matrix, but the folder holds "
+                           f"{', '.join(p.name for p in found.scores.values())}, named by their files")
+        name = technique if technique is not None else tid
+        if not name:
+            raise VprError(f"{score_path}: name its technique with --technique (or name the file S_<technique>"
+                           f"{score_path.suffix})")
+        files.append(MatrixFile(name, score_path, key if key is not None else (SCORE_KEY if score_path == found.gt else None)))
+    req = GtRequest(path=found.gt, layout=gt_layout, soft=soft, frame_aligned=frame_aligned)
+    return ingest_matrix_files(lake, dataset, files, req, layout=layout, distance=distance, top_k=top_k, wait=wait,
+                               source=f"VPR_Tutorial {path}", what="VPR_Tutorial S")
