@@ -50,14 +50,21 @@ def warnings_as_notes() -> Iterator[None]:
               help="Technique id (repeatable or comma-separated; default: all of the dataset's).")
 @recall_base_option
 @click.option("--save/--no-save", default=True, show_default=True,
-              help="Also write the table to the lake's technique_metrics result table.")
+              help="Also write the table to the lake's technique_metrics (or protocol_sweep) result table.")
+@click.option("--sweep", "sweep", default=None, metavar="tolerance=N,..|radius=M,..",
+              help="Instead: R@1 and R@5 of every technique recomputed from the stored top-5 lists for each "
+                   "tolerance (frames; frame-aligned datasets) or radius (metres; datasets with positions), "
+                   "e.g. tolerance=0,1,2,5,10 or radius=5,10,25,50.")
 @format_option
 @pass_ctx
 def metrics_command(ctx: Context, dataset: str, techniques: tuple[str, ...], recall_base: str,
-                    save: bool, fmt: str) -> None:
+                    save: bool, sweep: str | None, fmt: str) -> None:
     """Accuracy, R@5/10/20, AUC-PR, PR0, RP100, EP, F1max and mAP, one row per technique."""
     ds = require_dataset(ctx, dataset)
     chosen = require_techniques(ctx, ds, techniques)
+    if sweep is not None:
+        sweep_command(ctx, ds, chosen, sweep, save, fmt)
+        return
     with warnings_as_notes():
         # every technique is measured (mAP and R@N cost the same for one or all), so the
         # saved partition (dataset, recall base) is always complete
@@ -84,6 +91,20 @@ def pr_curve_command(ctx: Context, dataset: str, technique: str, recall_base: st
         points = pr_curve_points(ctx.engine, technique_outcomes(ctx.engine, ds, [tech]),
                                  recall_base=recall_base, n_with_gt=n_with_gt)
     emit(points.rename({"system": "technique"}), fmt, title=f"PR curve of {tech} on {ds}")
+
+
+def sweep_command(ctx: Context, ds: str, chosen: list[str], spec: str, save: bool, fmt: str) -> None:
+    """`vpr metrics --sweep ...`: the protocol sweep of docs/methods.md §11."""
+    from ..analytics.protocol import UNITS, parse_sweep, protocol_sweep
+
+    protocol, values = parse_sweep(spec)
+    frame = protocol_sweep(ctx.engine, ds, protocol, values)
+    if save:
+        table = frame.with_columns(pl.lit(ds).alias("dataset"), pl.lit(protocol).alias("protocol"))
+        write_result(ctx.lake, "protocol_sweep", table, wait=not ctx.no_wait, dataset=ds, protocol=protocol)
+    value = pl.col("value").cast(pl.Int64) if protocol == "tolerance" else pl.col("value")
+    shown = frame.filter(pl.col("technique").is_in(chosen)).select("technique", value.alias(protocol), "r_at_1", "r_at_5")
+    emit(shown, fmt, title=f"R@1 and R@5 of {ds} by {protocol} ({UNITS[protocol]}), from the stored top-5 lists")
 
 
 def register(group: click.Group) -> None:

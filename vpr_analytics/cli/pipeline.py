@@ -4,7 +4,8 @@
    precomputed matches when --data-dir is a VPR-Bench tree that has them, else the registry's
    image folders (fetched first when missing and downloadable) with the default techniques;
 2. every analysis, each by its own `vpr` command run in this process (so each writes its
-   result tables exactly as when run by hand): metrics, complementarity, mcnemar, oracle
+   result tables exactly as when run by hand): metrics, the protocol sweeps the dataset
+   supports (tolerance when frame-aligned, radius with positions), complementarity, mcnemar, oracle
    subsets, SwitchHit on a default combination, SwitchFuse (when the units' techniques
    exist), voting with every scheme;
 3. the report.
@@ -119,7 +120,7 @@ def default_combination(lake_root: Path, dataset: str, techniques: list[str]) ->
 def analysis_steps(lake_root: Path, dataset: str, techniques: list[str], switchhit: list[str] | None) -> list[Step]:
     """Every analysis of the dataset, as `vpr` commands (see the module docstring)."""
     only = [a for t in techniques for a in ("--technique", t)]
-    steps = [Step("metrics", ["metrics", "--dataset", dataset, *only])]
+    steps = [Step("metrics", ["metrics", "--dataset", dataset, *only]), *sweep_steps(lake_root, dataset)]
     if len(techniques) < 2:
         note(f"dataset {dataset} has one technique ({', '.join(techniques)}): only its metrics are computed")
         return steps
@@ -135,6 +136,18 @@ def analysis_steps(lake_root: Path, dataset: str, techniques: list[str], switchh
     steps.append(Step("vote", ["vote", "--dataset", dataset, "--techniques", ",".join(techniques), "--scheme", "all"],
                       optional=True))
     return steps
+
+
+def sweep_steps(lake_root: Path, dataset: str) -> list[Step]:
+    """The protocol sweeps the dataset supports (tolerance when frame-aligned, radius with positions)."""
+    from ..analytics.protocol import DEFAULT_VALUES, sweep_support
+
+    with Engine(lake_root) as engine:
+        support = sweep_support(engine, dataset)
+    return [Step(f"sweep {protocol}", ["metrics", "--dataset", dataset, "--sweep",
+                                       f"{protocol}=" + ",".join(f"{v:g}" for v in DEFAULT_VALUES[protocol])],
+                 optional=True)
+            for protocol, why in support.items() if why is None]
 
 
 def run_steps(lake_root: Path, steps: list[Step], echo: Callable[[str], None]) -> list[str]:

@@ -43,10 +43,12 @@ def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_ex
 @format_option
 @pass_ctx
 def datasets_command(ctx: Context, fmt: str) -> None:
-    """List the datasets in the lake with their sizes and techniques."""
+    """List the datasets in the lake with their sizes, how their GT was built (variant, tolerance n of
+    "same index +- n", radius of a GT from positions, frame alignment) and their techniques."""
     frame = ctx.engine.query(
         """
-        SELECT d.dataset, d.n_queries, d.n_refs, d.gt_kind, d.source,
+        SELECT d.dataset, d.n_queries, d.n_refs, d.gt_kind, d.gt_variant, d.gt_tolerance, d.gt_radius,
+               d.frame_aligned, d.source,
                (SELECT count(*) FROM ground_truth g WHERE g.dataset = d.dataset) AS n_gt_pairs,
                (SELECT string_agg(t.technique, ',' ORDER BY t.technique) FROM techniques t
                  WHERE t.dataset = d.dataset) AS techniques,

@@ -11,6 +11,7 @@ from types import ModuleType
 from typing import Any
 
 from .. import __version__
+from ..analytics.protocol import describe_protocol
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
@@ -18,9 +19,9 @@ from .data import ReportData
 from .items import ChartItem, Entry, Section, TableItem
 from .marks import CURVE_POINTS, MAX_MARKS
 from .page import Provenance, render_page
-from .sections import complementarity, switchfuse, switchhit, techniques, voting
+from .sections import complementarity, protocol, switchfuse, switchhit, techniques, voting
 
-SECTION_MODULES: list[ModuleType] = [techniques, complementarity, switchhit, switchfuse, voting]
+SECTION_MODULES: list[ModuleType] = [techniques, protocol, complementarity, switchhit, switchfuse, voting]
 
 
 def registry() -> dict[str, Entry]:
@@ -84,11 +85,13 @@ def build_chart(data: ReportData, name: str) -> Any:
 
 def provenance(data: ReportData, parameters: dict[str, str]) -> Provenance:
     rows = data.engine.query(
-        "SELECT dataset, n_queries, n_refs, source FROM datasets WHERE list_contains($datasets, dataset) ORDER BY dataset",
+        "SELECT dataset, n_queries, n_refs, source, gt_kind, gt_variant, gt_tolerance, gt_radius, frame_aligned "
+        "FROM datasets WHERE list_contains($datasets, dataset) ORDER BY dataset",
         {"datasets": data.datasets},
     ).to_dicts()
     for row in rows:
         row["techniques"] = data.techniques(row["dataset"])
+        row["gt"] = describe_protocol(row)
     return Provenance(version=__version__, lake=str(data.lake.root.resolve()),
                       generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"), datasets=rows,
                       parameters=parameters)

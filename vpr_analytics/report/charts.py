@@ -189,3 +189,20 @@ def block_strip(frame: pl.DataFrame, *, y_title: str, title: str, note: str) -> 
         )
         .properties(title=titled(title, note), width=2 * WIDTH, height=max(30 * frame["chosen"].n_unique(), 90))
     )
+
+
+def recall_sweep(frame: pl.DataFrame, *, x_title: str, title: str, note: str | None = None) -> alt.Chart:
+    """R@1 of each technique against a protocol value (columns technique, value, r_at_1, r_at_5)."""
+    return (
+        alt.Chart(compact(frame.select("technique", "value", "r_at_1", "r_at_5")))
+        .mark_line(point=True, strokeWidth=1.6)
+        .encode(
+            x=alt.X("value:Q", title=x_title),
+            y=alt.Y("r_at_1:Q", title="R@1", scale=alt.Scale(domain=[0, 1])),
+            color=alt.Color("technique:N", title="Technique"),
+            order=alt.Order("value:Q"),
+            tooltip=encode_tooltip(("technique", "nominal", "Technique"), ("value", "quantitative", x_title),
+                                   ("r_at_1", "quantitative", "R@1", ".3f"), ("r_at_5", "quantitative", "R@5", ".3f")),
+        )
+        .properties(title=titled(title, note), width=WIDTH, height=HEIGHT)
+    )

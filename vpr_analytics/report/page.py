@@ -86,7 +86,7 @@ class Provenance:
     version: str
     lake: str
     generated: str
-    datasets: list[dict[str, Any]]  # dataset, n_queries, n_refs, source, techniques
+    datasets: list[dict[str, Any]]  # dataset, n_queries, n_refs, source, gt (how the GT was built), techniques
     parameters: dict[str, str] = field(default_factory=dict)
 
 
@@ -114,7 +114,7 @@ def _header(prov: Provenance, title: str) -> str:
     for i, d in enumerate(prov.datasets):
         rows.append(("datasets" if i == 0 else "",
                      f"{d['dataset']}: {d.get('n_queries', '?')} queries x {d.get('n_refs', '?')} refs "
-                     f"({d.get('source', '')}); techniques: {', '.join(d.get('techniques', []))}"))
+                     f"({d.get('source', '')}); GT: {d.get('gt', '?')}; techniques: {', '.join(d.get('techniques', []))}"))
     rows += list(prov.parameters.items())
     cells = "".join(f"<dt>{html.escape(k)}</dt><dd>{html.escape(str(v))}</dd>" for k, v in rows)
     return f"<header><h1>{html.escape(title)}</h1><dl>{cells}</dl></header>"
