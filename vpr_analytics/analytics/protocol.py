@@ -76,13 +76,13 @@ def sweep_support(engine: Engine, dataset: str) -> dict[str, str | None]:
     why: dict[str, str | None] = {}
     if row["frame_aligned"]:
         why["tolerance"] = None
-    elif row["frame_aligned"] is None:
-        why["tolerance"] = (f"dataset {dataset} does not record whether it is frame-aligned (ingested before the "
-                            "protocol was recorded); ingest it again (with --gt-tolerance N or --frame-aligned "
-                            "for frame-aligned sequences)")
+    elif row["gt_variant"] is None:  # every ingest since the protocol columns exist writes gt_variant
+        why["tolerance"] = (f"dataset {dataset} was ingested before datasets recorded their GT protocol; ingest it "
+                            "again (frame-aligned sequences: with --gt-tolerance N or --frame-aligned)")
     else:
-        why["tolerance"] = (f"dataset {dataset} is not frame-aligned (its GT is not 'same index +- n'); ingest it "
-                            "with --gt-tolerance N, or --frame-aligned if query i and ref i show the same place")
+        why["tolerance"] = (f"dataset {dataset} is not recorded as frame-aligned (its GT is not 'same index +- n'); "
+                            "ingest it with --gt-tolerance N, or --frame-aligned if query i and ref i show the same "
+                            "place")
     counts = _n_positions(engine, dataset)
     if counts.get("query") == row["n_queries"] and counts.get("ref") == row["n_refs"]:
         why["radius"] = None

@@ -235,7 +235,11 @@ def gt_from_positions(queries: Positions, refs: Positions, radius: float) -> Gro
 
 def positions_table(dataset: str, queries: Positions, refs: Positions) -> pa.Table:
     """Rows of the lake's `positions` table for both sides."""
-    sides, ids, xs, ys, names = [], [], [], [], []
+    sides: list[str] = []
+    ids: list[np.ndarray] = []
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    names: list[str | None] = []
     for pos in (queries, refs):
         n = len(pos)
         sides += [pos.side] * n

@@ -28,7 +28,14 @@ from ..lake import Lake
 from ..slug import slugify
 from .core import IngestReport, TechniqueMatrix, ingest
 from .descriptors import similarity_matrix
-from .positions import DEFAULT_RADIUS, from_names, gt_from_positions, names_in_folder, positions_table, read_name_list
+from .positions import (
+    DEFAULT_RADIUS,
+    from_names,
+    gt_from_positions,
+    names_in_folder,
+    positions_table,
+    read_name_list,
+)
 from .protocol import Protocol
 from .readers import read_descriptors
 
