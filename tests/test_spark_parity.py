@@ -25,6 +25,7 @@ from vpr_analytics.analytics import (
     fusion,
     metrics,
     oracle,
+    protocol,
     significance,
     switchhit,
     voting,
@@ -145,6 +146,10 @@ def analytics(engine, dataset: str, techniques: list[str], datasets: list[str]) 
     decisions = voting.vote_decisions(engine, dataset, techniques, ["all"], config)
     out["vote_decisions"] = decisions
     out["vote_summary"] = voting.vote_summary(engine, decisions, n_voters=len(techniques), top_k=3)
+    # the protocol sweep's SQL on any lake (the support checks of analytics.protocol are engine-free)
+    engine.register(protocol.SWEEP_VIEW, pl.DataFrame({"value": [0.0, 1.0, 2.0, 5.0]}))
+    for name in protocol.PROTOCOLS:
+        out[f"sweep_{name}"] = engine.sql("metrics/protocol_sweep", dataset=dataset, protocol=name)
     return out
 
 
