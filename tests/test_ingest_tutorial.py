@@ -225,3 +225,11 @@ def test_soft_mask_matches_the_tutorial_reference(n_refs, n_queries, seed):
     got, n = mask_soft(s, soft & ~hard)
     assert np.array_equal(got, expected) and n == int((soft & ~hard).sum())
     assert np.array_equal(s, original)  # the input is not modified
+
+
+def test_sparse_logical_gt_in_a_mat_file(tmp_path):
+    import scipy.sparse
+
+    # MATLAB's GThard = sparse(logical(...)): read densely
+    save_v5(tmp_path / "gt.mat", {"GThard": scipy.sparse.csc_matrix(GT_HARD.astype(np.float64))})
+    assert read_ground_truth(tmp_path / "gt.mat", 3, 4).lists() == [[0], [2], [3]]

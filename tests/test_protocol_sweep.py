@@ -255,3 +255,29 @@ def test_refuses_datasets_ingested_before_the_protocol_columns(tmp_path):
     with Engine(lake.root) as eng:
         with pytest.raises(VprError, match="was ingested before datasets recorded their GT protocol"):
             protocol_sweep(eng, "seq", "tolerance", [0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(n_q=st.integers(1, 9), n_r=st.integers(1, 9), n=st.integers(0, 10), drop=st.integers(-1, 30),
+       extra=st.tuples(st.integers(0, 8), st.integers(0, 8)))
+def test_detect_tolerance(n_q, n_r, n, drop, extra):
+    from vpr_analytics.ingest.protocol import detect_tolerance
+
+    rule = GroundTruth.tolerance(n_q, n_r, n)
+    if rule.query_ids.size:
+        # the rule's own pairs give its n (or the n the pairs reach when the band is clipped everywhere)
+        found = detect_tolerance(rule)
+        assert found is not None and GroundTruth.tolerance(n_q, n_r, found).same_pairs(rule)
+    q, r = rule.query_ids.astype(int).tolist(), rule.ref_ids.astype(int).tolist()
+    if 0 <= drop < len(q):  # one pair missing: no longer a tolerance GT unless it is one for another n
+        del q[drop], r[drop]
+    elif extra[0] < n_q and extra[1] < n_r:
+        q.append(extra[0])
+        r.append(extra[1])
+    gt = GroundTruth.from_pairs(np.array(q, int), np.array(r, int), n_q, n_r, kind="t", source="t")
+    found = detect_tolerance(gt)
+    expected = next((k for k in range(max(n_q, n_r) + 1)
+                     if gt.query_ids.size and GroundTruth.tolerance(n_q, n_r, k).same_pairs(gt)), None)
+    assert (found is None) == (expected is None)
+    if found is not None:
+        assert GroundTruth.tolerance(n_q, n_r, found).same_pairs(gt)

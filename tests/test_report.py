@@ -19,6 +19,7 @@ from vpr_analytics.cli.main import cli
 from vpr_analytics.cli.pipeline import run_analyses
 from vpr_analytics.engine import Engine
 from vpr_analytics.errors import VprError
+from vpr_analytics.ingest.positions import Positions, positions_table
 from vpr_analytics.lake import Lake
 from vpr_analytics.report import charts, marks, radar
 from vpr_analytics.report.build import build_chart, build_sections, chart_names, registry, write_report
@@ -46,6 +47,11 @@ def analysed(tmp_path_factory) -> Lake:
     root = tmp_path_factory.mktemp("report") / "lake"
     for ds, q in (("alpha", 40), ("beta", 32)):
         build_lake(root, ds, synthetic(rng, q, TECHS), [[i] for i in range(q)])
+        # positions 10 m apart along a line, so the pipeline's radius sweep runs too (the GT, "same
+        # index", is frame-aligned: the tolerance sweep runs as well)
+        line = Positions("query", np.arange(q) * 10.0, np.zeros(q), None, "test")
+        with Lake(root).transaction() as tx:
+            tx.write("positions", positions_table(ds, line, Positions("ref", line.x, line.y, None, "test")))
         skipped = run_analyses(root, ds)
         assert skipped == [], skipped
     return Lake(root)
@@ -116,7 +122,7 @@ def test_report_of_everything(analysed: Lake, tmp_path: Path) -> None:
     out = tmp_path / "r.html"
     with Engine(analysed.root) as engine:
         result = write_report(engine, analysed, ["alpha", "beta"], out)
-    assert result.sections == ["techniques", "complementarity", "switchhit", "switchfuse", "voting"]
+    assert result.sections == ["techniques", "protocol", "complementarity", "switchhit", "switchfuse", "voting"]
     text = out.read_text()
     specs = json.loads(text.split("<script type='application/json' id='vega-specs'>")[1].split("</script>")[0])
     assert len(specs) == result.n_charts == text.count("<figure class='chart'")

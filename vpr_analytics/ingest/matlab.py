@@ -1,7 +1,8 @@
 """MATLAB .mat files: every numeric or logical variable, struct fields included, by name.
 
-v5/v7 files are read with scipy.io.loadmat; v7.3 files (HDF5) with h5py when it is
-installed, else a clear error. A struct variable's fields appear as `STRUCT.FIELD` (e.g.
+v5/v7 files are read with scipy.io.loadmat (sparse matrices made dense); v7.3 files
+(HDF5) with h5py when it is installed, else a clear error (v7.3 sparse matrices, cells and
+strings are not read). A struct variable's fields appear as `STRUCT.FIELD` (e.g.
 `GT.GThard`, the layout VPR_Tutorial's MATLAB code saves), nested structs as
 `A.B.FIELD`. v7.3 datasets are transposed back to MATLAB's shape (HDF5 stores them
 column-major, so h5py sees the dimensions reversed).
@@ -42,7 +43,11 @@ def load_mat(path: Path | str) -> dict[str, np.ndarray]:
 
 
 def _collect(out: dict[str, np.ndarray], name: str, value: object, depth: int) -> None:
-    if not isinstance(value, np.ndarray) or depth > MAX_DEPTH:
+    if depth > MAX_DEPTH:
+        return
+    if hasattr(value, "toarray") and hasattr(value, "nnz"):  # a MATLAB sparse matrix (scipy.sparse)
+        value = np.asarray(value.toarray())  # type: ignore[attr-defined]
+    if not isinstance(value, np.ndarray):
         return
     if value.dtype.names:  # a struct: 1 x 1 record array whose fields are object cells
         if value.size != 1:

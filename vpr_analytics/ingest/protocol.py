@@ -49,9 +49,11 @@ def detect_tolerance(gt: GroundTruth) -> int | None:
     if gt.query_ids.size == 0:
         return None
     n = int(np.abs(gt.ref_ids.astype(np.int64) - gt.query_ids.astype(np.int64)).max())
-    if gt.query_ids.size > (2 * n + 1) * gt.n_queries:
-        return None
-    return n if gt.same_pairs(GroundTruth.tolerance(gt.n_queries, gt.n_refs, n)) else None
+    # every pair lies within +-n of its query and pairs are unique, so the GT is the rule exactly
+    # when it has as many pairs as the rule: sum over q of |[q-n, q+n] & [0, R-1]| (nothing built)
+    q = np.arange(gt.n_queries, dtype=np.int64)
+    per_query = np.minimum(q + n, gt.n_refs - 1) - np.maximum(q - n, 0) + 1
+    return n if int(np.clip(per_query, 0, None).sum()) == gt.query_ids.size else None
 
 
 @dataclass

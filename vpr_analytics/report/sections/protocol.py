@@ -23,27 +23,28 @@ def _sweep(data: ReportData, ds: str, protocol: str) -> pl.DataFrame | None:
     return frame.sort("technique", "value") if frame.height else None
 
 
-def r1_against_tolerance(data: ReportData, datasets: list[str]):  # noqa: ANN201 - an altair chart
-    (ds,) = datasets
-    frame = _sweep(data, ds, "tolerance")
-    if frame is None:
-        return None
-    return charts.recall_sweep(frame, x_title="Tolerance n (frames)", title=f"R@1 against tolerance on {ds}",
-                               note="correct: the top-1 reference is within n frames of the query")
+AXES = {"tolerance": ("Tolerance n (frames)", "within n frames of the query"),
+        "radius": ("Radius (m)", "within the radius of the query")}
 
 
-def r1_against_radius(data: ReportData, datasets: list[str]):  # noqa: ANN201 - an altair chart
-    (ds,) = datasets
-    frame = _sweep(data, ds, "radius")
-    if frame is None:
-        return None
-    return charts.recall_sweep(frame, x_title="Radius (m)", title=f"R@1 against radius on {ds}",
-                               note="correct: the top-1 reference is within the radius of the query")
+def r1_against(protocol: str):  # noqa: ANN201 - a chart builder
+    """The builder of "R@1 against <protocol>" (None when the sweep was not run for the dataset)."""
+    x_title, within = AXES[protocol]
+
+    def build(data: ReportData, datasets: list[str]):  # noqa: ANN202 - an altair chart
+        (ds,) = datasets
+        frame = _sweep(data, ds, protocol)
+        if frame is None:
+            return None
+        return charts.recall_sweep(frame, x_title=x_title, title=f"R@1 against {protocol} on {ds}",
+                                   note=f"correct: the top-1 reference is {within}")
+
+    return build
 
 
 ENTRIES = [
     Entry("r1-vs-tolerance", "protocol", "R@1 against tolerance per technique (vpr metrics --sweep tolerance=...)",
-          r1_against_tolerance),
+          r1_against("tolerance")),
     Entry("r1-vs-radius", "protocol", "R@1 against radius per technique (vpr metrics --sweep radius=...)",
-          r1_against_radius),
+          r1_against("radius")),
 ]
