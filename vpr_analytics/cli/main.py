@@ -33,7 +33,7 @@ class LazyCommand:
 
 # a new command: one line here (its module's `register` adds it)
 LAZY_COMMANDS: dict[str, LazyCommand] = {
-    "ingest": LazyCommand((_M + "ingest", _M + "images"),
+    "ingest": LazyCommand((_M + "ingest", _M + "images", _M + "ingest_formats"),
                           "Turn precomputed results, descriptors, images or the embedded sample into lake tables."),
     "fetch": LazyCommand((_M + "images",), "Download a registered dataset (resumable, checksum-verified) and unpack it safely."),
     "registry": LazyCommand((_M + "images",), "List the datasets `vpr ingest images` and `vpr fetch` know."),
