@@ -17,6 +17,7 @@ from vpr_analytics.errors import VprError
 from vpr_analytics.ingest.provenance import Provenance, classify, mismatch
 from vpr_analytics.ingest.sample import SAMPLE_SOURCE
 from vpr_analytics.ingest.vprbench import DESCRIPTOR
+from vpr_analytics.report.build import SECTION_MODULES
 
 REPO = Path(__file__).resolve().parents[1]
 GT = [[0], [1], [2, 3], [3]]  # 4 queries x 4 refs
@@ -72,7 +73,9 @@ def sample_lake(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("sample-pipeline")
     result = pipeline(tmp / "lake", tmp, "--sample")
     assert result.exit_code == 0, result.output
-    assert "sections techniques, complementarity, switchhit, switchfuse, voting" in result.stderr
+    # the sample holds what every section needs: the report has them all, in display order
+    every = ", ".join(module.SECTION[0] for module in SECTION_MODULES)
+    assert f"sections {every})" in result.stderr
     return tmp / "lake"
 
 

@@ -43,8 +43,11 @@ def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_ex
 @format_option
 @pass_ctx
 def datasets_command(ctx: Context, fmt: str) -> None:
-    """List the datasets in the lake with their sizes, how their GT was built (variant, tolerance n of
-    "same index +- n", radius of a GT from positions, frame alignment) and their techniques."""
+    """List the datasets in the lake with their sizes, GT protocol and techniques.
+
+    The GT protocol says how the GT was built: variant, tolerance n of "same index +- n",
+    radius of a GT from positions, frame alignment.
+    """
     frame = ctx.engine.query(
         """
         SELECT d.dataset, d.n_queries, d.n_refs, d.gt_kind, d.gt_variant, d.gt_tolerance, d.gt_radius,
