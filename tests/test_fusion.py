@@ -188,10 +188,23 @@ def test_cli_fuse(toy):
     res = CliRunner().invoke(cli, ["--lake", str(toy.root), "fuse", "--dataset", "toy", "--techniques", "a,b",
                                    "--format", "csv"])
     assert res.exit_code == 0, res.output
-    lines = res.output.strip().splitlines()
+    lines = res.stdout.strip().splitlines()
     assert lines[0] == "system,techniques,n_correct,accuracy,auc_pr,ep"
     # one of the two queries right (see test_hand_worked_fusion)
     assert lines[1].startswith("fuse,a;b,1,0.5,")
+    # the per-query decisions are stored and seen as system fuse:a+b in system_outcomes
+    with Engine(toy.root) as eng:
+        stored = eng.query("SELECT system, family, run_id, query_id, correct, cost FROM system_outcomes "
+                           "WHERE family = 'fusion' ORDER BY query_id")
+        runs = eng.query("SELECT techniques, combination FROM fuse_runs")
+    assert stored["system"].unique().to_list() == ["fuse:a+b"] and stored["cost"].to_list() == [2, 2]
+    assert stored["correct"].sum() == 1 and stored["run_id"][0].startswith("a+b-")
+    assert runs["techniques"][0].to_list() == ["a", "b"] and runs["combination"][0] == "a+b"
+    for extra in ([], ["--no-save"]):
+        again = CliRunner().invoke(cli, ["--lake", str(toy.root), "fuse", "-d", "toy", "-t", "a,b", *extra])
+        assert again.exit_code == 0
+    with Engine(toy.root) as eng:  # the same run is replaced, never doubled; --no-save writes nothing
+        assert eng.query("SELECT count(*) AS n FROM fuse_decisions")["n"][0] == 2
 
 
 def test_cli_fuse_unknown_technique(toy):

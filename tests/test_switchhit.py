@@ -252,13 +252,3 @@ def test_bad_input(tmp_path):
             switchhit_decisions(eng, "toy", ["a", "a"], SwitchHitConfig(folds=2))
         with pytest.raises(VprError, match="at least 1"):
             switchhit_decisions(eng, "toy", [], SwitchHitConfig(folds=2))
-
-
-def test_vectorised_binomial_p_equals_binomtest():
-    from vpr_analytics.analytics.significance import binomial_p
-    from vpr_analytics.analytics.switchhit_report import binomial_p_many
-
-    a, b = np.meshgrid(np.arange(0, 40), np.arange(0, 40))
-    got = binomial_p_many(a.ravel(), b.ravel())
-    want = [binomial_p(x, y) for x, y in zip(a.ravel().tolist(), b.ravel().tolist(), strict=True)]
-    assert got.tolist() == pytest.approx(want, rel=1e-9, abs=1e-15)

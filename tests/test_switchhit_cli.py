@@ -71,8 +71,8 @@ def test_compare(toy_lake):
     res = run(toy_lake, "switchhit", "-d", "toy", "-t", "a,b,c", "--compare", "--format", "csv")
     assert res.exit_code == 0, res.output
     head, *body = table(res)
-    assert head == ["system", "n_correct", "accuracy", "auc_pr", "ep", "n_first_only", "n_second_only", "z",
-                    "p_value", "significant"]
+    assert head == ["system", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "auc_pr", "ep", "n_first_only",
+                    "n_second_only", "z", "p_value", "p_holm", "significant", "z_significant"]
     assert [r[0] for r in body] == ["a", "b", "c", "switchhit"]
     sh = int(body[3][1])
     best = max(body[:3], key=lambda r: int(r[1]))
@@ -80,7 +80,11 @@ def test_compare(toy_lake):
     word = "beat its best member" if gain > 0 else "did not beat its best member"
     assert f"SwitchHit {word} {best[0]}" in res.stderr
     for r in body[:3]:  # McNemar counts: switchhit right & member wrong minus the reverse = gain
-        assert int(r[5]) - int(r[6]) == sh - int(r[1])
+        assert int(r[7]) - int(r[8]) == sh - int(r[1])
+        assert float(r[3]) <= float(r[2]) <= float(r[4])  # the Wilson interval holds the accuracy
+    # the verdict says "significant" exactly when p_holm over the members is below 0.05
+    best_row = body[[r[0] for r in body].index(best[0])]
+    assert ("the difference is significant" in res.stderr) == (float(best_row[11]) < 0.05)
 
 
 def test_all_combinations(toy_lake):

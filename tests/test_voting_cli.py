@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from reference import voting as ref
+from reference.complementarity import holm
 
 from vpr_analytics.analytics.voting import ALL_SCHEMES, THESIS_SCHEMES, VoteConfig, vote_decisions
 from vpr_analytics.cli.main import cli
@@ -49,6 +50,7 @@ def test_summary_columns_and_rows(small_lake):
         assert int(r["n_queries"]) == 12 and int(r["n_voters"]) == 3 and int(r["top_k"]) == 10
         assert float(r["accuracy"]) == pytest.approx(int(r["n_correct"]) / 12)
         assert (r["condorcet_winner_share"] != "") == (r["scheme"] == "condorcet")
+        assert float(r["accuracy_low"]) <= float(r["accuracy"]) <= float(r["accuracy_high"])
 
 
 def test_summary_matches_decisions_and_is_stored(small_lake):
@@ -70,14 +72,21 @@ def test_summary_matches_decisions_and_is_stored(small_lake):
         assert n == 12
 
 
-def test_significance_every_ordered_pair(small_lake):
+def test_significance_each_pair_once_and_references(small_lake):
     res = run(small_lake, "-d", "toy", "--scheme", "plurality,borda,condorcet", "--significance", "--format", "csv")
     assert res.exit_code == 0, res.output
     out = rows(res.stdout)
-    assert len(out) == 6
-    assert {"first", "second", "n_first_only", "n_second_only", "z", "p_value", "significant"} <= set(out[0])
-    by_pair = {(r["first"], r["second"]): float(r["z"]) for r in out}
-    assert by_pair["plurality", "borda"] == -by_pair["borda", "plurality"]
+    # 3 pairs of schemes once, then each scheme against the best single technique and MPF
+    assert len(out) == 3 + 3 * 2
+    assert list(out[0]) == ["first", "second", "n_first_only", "n_second_only", "z", "p_value", "p_holm",
+                            "significant", "z_significant"]
+    pairs = [frozenset((r["first"], r["second"])) for r in out[:3]]
+    assert len(set(pairs)) == 3 and all(int(r["n_first_only"]) >= int(r["n_second_only"]) for r in out[:3])
+    seconds = [r["second"] for r in out[3:]]
+    assert seconds[3:] == ["mpf"] * 3 and len(set(seconds[:3])) == 1 and seconds[0] in {"a", "b", "c"}
+    assert "best single technique" in res.stderr
+    assert [float(r["p_holm"]) for r in out] == pytest.approx(holm([float(r["p_value"]) for r in out]))
+    assert [r["significant"] == "true" for r in out] == [float(r["p_holm"]) < 0.05 for r in out]
 
 
 def test_all_without_enough_queries_leaves_out_fold_schemes(make_lake):

@@ -15,7 +15,7 @@ from . import sqlfiles
 from .errors import VprError
 from .lake import MANIFEST, Manifest
 from .schema import all_schemas
-from .views import view_sql
+from .views import derived_views, view_sql
 
 log = logging.getLogger("vpr_analytics.sql")
 
@@ -43,14 +43,19 @@ class Engine:
         self.refresh()
 
     def refresh(self) -> None:
-        """(Re)create one view per declared table over the lake's current snapshot."""
+        """(Re)create one view per declared table over the lake's current snapshot, then the
+        derived views of sql/views/ (system_outcomes, the *_latest views, ...)."""
         manifest = Manifest.read(self.root) if (self.root / MANIFEST).exists() else None
-        for table in all_schemas().values():
-            text = f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, self.root, manifest)}'
+        statements = [(f"opening table {table.name} of lake {self.root}",
+                       f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, self.root, manifest)}')
+                      for table in all_schemas().values()]
+        statements += [(f"creating view {name}", f'CREATE OR REPLACE VIEW "{name}" AS {text}')
+                       for name, text in derived_views()]
+        for what, text in statements:
             try:
                 self.con.execute(text)
             except duckdb.Error as exc:
-                raise SqlError(f"opening table {table.name} of lake {self.root}", str(exc).strip().splitlines()[0], text) from exc
+                raise SqlError(what, str(exc).strip().splitlines()[0], text) from exc
 
     def restrict_to_lake(self) -> None:
         """From now on refuse SQL that reads or writes files outside the lake (users' ad hoc SQL)."""
@@ -59,7 +64,10 @@ class Engine:
         self.con.execute("SET enable_external_access = false")
 
     def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
-        """Expose an in-memory table to SQL under `name` (replacing any previous one)."""
+        """Expose an in-memory table to SQL under `name` (replacing any previous one). The name
+        of a derived view (system_outcomes, ...) is refused: the frame would hide that view."""
+        if name in {n for n, _ in derived_views()}:
+            raise VprError(f"cannot register an in-memory table as {name!r}: that is the name of a derived view")
         arrow = data.to_arrow() if isinstance(data, pl.DataFrame) else data
         self.con.unregister(name) if name in self._registered() else None
         self.con.register(name, arrow)

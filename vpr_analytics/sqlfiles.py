@@ -104,5 +104,7 @@ def load(name: str, sql_dir: Path = SQL_DIR, dialect: str = "duckdb") -> SqlFile
 
 
 def available(sql_dir: Path = SQL_DIR) -> list[str]:
-    """Every statistic's name (dialect overrides `name.<dialect>.sql` are not statistics of their own)."""
-    return sorted(str(p.relative_to(sql_dir).with_suffix("")) for p in sql_dir.rglob("*.sql") if "." not in p.stem)
+    """Every statistic's name (dialect overrides `name.<dialect>.sql` are not statistics of their
+    own, nor are the derived views of sql/views/, which vpr_analytics.views creates)."""
+    names = (str(p.relative_to(sql_dir).with_suffix("")) for p in sql_dir.rglob("*.sql") if "." not in p.stem)
+    return sorted(n for n in names if not n.startswith("views/"))

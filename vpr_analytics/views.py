@@ -1,10 +1,24 @@
-"""SQL views over the lake's Parquet files, shared by the engine and the lake's DuckDB file."""
+"""SQL views over the lake's Parquet files, shared by the engine and the lake's DuckDB file.
+
+Two kinds, declared in one place each: a view per table of data_schema/*.toml (`view_sql`),
+and the derived views of sql/views/ (`derived_views`), e.g. `system_outcomes` (every system's
+per-query outcomes) and the `*_latest` views of the newest run of each configuration.
+
+A derived view is the file sql/views/<name>.sql (header `-- name: views/<name>`, a
+description, no parameters). A file whose header has a `-- parts: col1, col2, ...` line is a
+union: its body reads the pseudo-table `parts`, the UNION ALL of the files of the folder
+sql/views/<name>/, each selecting those columns (so a new source of rows is one new file).
+"""
 
 from __future__ import annotations
 
+import re
+from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .errors import VprError
+from .paths import SQL_DIR
 from .schema import TableSchema, all_schemas
 
 if TYPE_CHECKING:
@@ -58,6 +72,75 @@ def view_sql(table: TableSchema, root: Path, manifest: Manifest | None = None) -
     return f"SELECT {nulls} FROM (SELECT 1) AS empty_table WHERE false"
 
 
+VIEWS_FAMILY = "views"
+_PARTS = re.compile(r"^--\s*parts:(.*)$", re.MULTILINE)
+_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _parts_columns(path: Path) -> list[str] | None:
+    header = []
+    for line in path.read_text().splitlines():
+        if not line.strip().startswith("--"):
+            break
+        header.append(line.strip())
+    match = _PARTS.search("\n".join(header))
+    return None if match is None else [c.strip() for c in match.group(1).split(",") if c.strip()]
+
+
+def _view_text(sql_dir: Path, name: str) -> str:
+    from . import sqlfiles
+
+    path = sql_dir / VIEWS_FAMILY / f"{name}.sql"
+    stat = sqlfiles.parse_sql_file(path, f"{VIEWS_FAMILY}/{name}")
+    if stat.params:
+        raise VprError(f"{path}: a view takes no parameters, it declares {sorted(stat.params)}")
+    columns = _parts_columns(path)
+    if columns is None:
+        return stat.text
+    folder = sql_dir / VIEWS_FAMILY / name
+    files = sorted(folder.glob("*.sql"))
+    if not files:
+        raise VprError(f"{path}: declares parts but {folder} holds no .sql file")
+    selects = []
+    for i, part in enumerate(files):
+        body = sqlfiles.parse_sql_file(part, f"{VIEWS_FAMILY}/{name}/{part.stem}")
+        if body.params:
+            raise VprError(f"{part}: a view part takes no parameters, it declares {sorted(body.params)}")
+        selects.append(f"SELECT {', '.join(columns)} FROM (\n{body.text}\n) AS part_{i}")
+    return "WITH parts AS (\n" + "\nUNION ALL\n".join(selects) + "\n)\n" + stat.text
+
+
+@cache
+def derived_views(sql_dir: Path = SQL_DIR) -> tuple[tuple[str, str], ...]:
+    """(name, SELECT text) of every derived view of sql/views/, each after the views it reads."""
+    names = sorted(p.stem for p in (sql_dir / VIEWS_FAMILY).glob("*.sql"))
+    clash = sorted(set(names) & set(all_schemas()))
+    if clash:
+        raise VprError(f"derived view(s) {clash} have the name of a table declared in data_schema/")
+    texts = {n: _view_text(sql_dir, n) for n in names}
+    needs = {n: {w for w in _WORD.findall(t) if w in texts and w != n} for n, t in texts.items()}
+    ordered: list[str] = []
+    while len(ordered) < len(names):
+        ready = [n for n in names if n not in ordered and needs[n] <= set(ordered)]
+        if not ready:
+            raise VprError(f"derived views read each other in a cycle: {sorted(set(names) - set(ordered))}")
+        ordered.extend(ready)
+    return tuple((n, texts[n]) for n in ordered)
+
+
+def view_names() -> list[str]:
+    """Every name ad hoc SQL can read: the declared tables, then the derived views."""
+    return [*all_schemas(), *(name for name, _ in derived_views())]
+
+
+def create_views(con: object, root: Path, manifest: Manifest | None) -> None:
+    """CREATE OR REPLACE every table view, then every derived view, on a DuckDB connection."""
+    for table in all_schemas().values():
+        con.execute(f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, root, manifest)}')  # type: ignore[attr-defined]
+    for name, text in derived_views():
+        con.execute(f'CREATE OR REPLACE VIEW "{name}" AS {text}')  # type: ignore[attr-defined]
+
+
 def write_duckdb_file(root: Path, manifest: Manifest) -> None:
     """Write `<root>/lake.duckdb`, whose views let the DuckDB CLI read the lake's snapshot."""
     import os
@@ -70,8 +153,7 @@ def write_duckdb_file(root: Path, manifest: Manifest) -> None:
     tmp.unlink(missing_ok=True)
     try:
         con = duckdb.connect(str(tmp))
-        for table in all_schemas().values():
-            con.execute(f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, root.resolve(), manifest)}')
+        create_views(con, root.resolve(), manifest)
         con.close()
         os.replace(tmp, path)
     except (OSError, duckdb.Error) as exc:  # a user's open DuckDB session must not fail a commit

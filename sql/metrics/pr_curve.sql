@@ -1,6 +1,6 @@
 -- name: metrics/pr_curve
 -- description: Precision/recall curve per system of the registered view
--- description: system_outcomes(system, query_id, correct, score) (SPEC 1): one point per distinct
+-- description: scored_outcomes(system, query_id, correct, score) (docs/methods.md §1): one point per distinct
 -- description: threshold t over the scores, predicted positives = queries with score >= t,
 -- description: precision = TP / predicted positives, recall = TP / base, where base = correct queries
 -- description: (recall_base 'all') or $n_with_gt (recall_base 'queries'); plus the final point
@@ -11,7 +11,7 @@
 -- param: recall_base  'all' (recall = TP / correct queries) or 'queries' (recall = TP / n_with_gt)
 -- param: n_with_gt    number of queries with non-empty GT (read only when recall_base is 'queries')
 WITH pc_outcomes AS (
-    SELECT system, score, CASE WHEN correct THEN 1 ELSE 0 END AS hit FROM system_outcomes
+    SELECT system, score, CASE WHEN correct THEN 1 ELSE 0 END AS hit FROM scored_outcomes
 ),
 pc_by_score AS (
     SELECT system, score, count(*) AS n_at, sum(hit) AS tp_at FROM pc_outcomes GROUP BY system, score

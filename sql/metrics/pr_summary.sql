@@ -1,6 +1,6 @@
 -- name: metrics/pr_summary
--- description: Scalar PR metrics per system (SPEC 1), from the registered views system_outcomes and
--- description: system_pr_curve (the rows of metrics/pr_curve over the same system_outcomes):
+-- description: Scalar PR metrics per system (docs/methods.md §1), from the registered views scored_outcomes and
+-- description: system_pr_curve (the rows of metrics/pr_curve over the same scored_outcomes):
 -- description: accuracy = correct / queries; AUC-PR = trapezoids between consecutive curve points in
 -- description: threshold order (= sklearn.metrics.auc(recall, precision)); PR0 = precision at the highest
 -- description: threshold; RP100 = 0 if PR0 < 1, else the largest recall among real points (not the final
@@ -11,7 +11,7 @@ WITH ps_counts AS (
     SELECT system,
            count(*) AS n_queries,
            CAST(sum(CASE WHEN correct THEN 1 ELSE 0 END) AS BIGINT) AS n_correct
-    FROM system_outcomes
+    FROM scored_outcomes
     GROUP BY system
 ),
 ps_ordered AS (

@@ -1,5 +1,5 @@
 -- name: metrics/technique_outcomes
--- description: The outcomes of each technique of a dataset in the shape of `system_outcomes`
+-- description: The outcomes of each technique of a dataset in the shape of `scored_outcomes`
 -- description: (system, query_id, correct, score), so one set of PR statistics serves techniques
 -- description: and ensembles alike: system = technique, score = top-1 score s(q) (SPEC 0).
 -- param: dataset  the dataset id

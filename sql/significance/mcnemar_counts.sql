@@ -1,10 +1,10 @@
 -- name: significance/mcnemar_counts
--- description: Discordant counts of every ordered pair of distinct systems (SPEC 7) over the
--- description: registered view system_outcomes (system, query_id, correct), on the queries both
+-- description: Discordant counts of every ordered pair of distinct systems (docs/methods.md §7) over
+-- description: the registered view paired_outcomes (system, query_id, correct), on the queries both
 -- description: systems answered: n_first_only = N_sf (first right, second wrong), n_second_only =
 -- description: N_fs (the reverse), plus the concordant counts and n_queries for reference.
 WITH o AS (
-    SELECT system, query_id, correct FROM system_outcomes
+    SELECT system, query_id, correct FROM paired_outcomes
 )
 SELECT a.system AS first,
        b.system AS second,

@@ -75,4 +75,18 @@ def mcnemar(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
     fs = int(np.sum(~a & b))
     z = (sf - fs) / math.sqrt(sf + fs) if sf + fs else 0.0
     p = binomtest(sf, sf + fs, 0.5).pvalue if sf + fs else 1.0
-    return {"n_first_only": sf, "n_second_only": fs, "z": z, "p_value": float(p), "significant": abs(z) >= 1.96}
+    return {"n_first_only": sf, "n_second_only": fs, "z": z, "p_value": float(p), "significant": p < 0.05,
+            "z_significant": abs(z) >= 1.96}
+
+
+def holm(p: list[float]) -> list[float]:
+    """Holm's step-down adjustment written out: the i-th smallest p (1-based) becomes
+    min(1, max over j <= i of (m - j + 1) p_(j))."""
+    m = len(p)
+    order = sorted(range(m), key=lambda i: p[i])
+    out = [0.0] * m
+    running = 0.0
+    for rank, i in enumerate(order, start=1):
+        running = max(running, (m - rank + 1) * p[i])
+        out[i] = min(1.0, running)
+    return out

@@ -20,11 +20,17 @@ lower bound). Both are always true when every fused technique stores whole vecto
 
 from __future__ import annotations
 
+import hashlib
+import json
+from datetime import UTC, datetime
+
 import numpy as np
 import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
+from ..lake import Lake
+from ..schema import schema
 from .catalog import dataset_query_ids, dataset_techniques
 
 EPS = 0.001
@@ -149,3 +155,28 @@ def rescue_counts(per_query: pl.DataFrame) -> pl.DataFrame:
         "n_queries": n,
         "share": [c / total if total else float("nan") for c in n],
     }, schema={"status": pl.String, "n_queries": pl.Int64, "share": pl.Float64})
+
+
+def fuse_run_id(techniques: list[str], eps: float = EPS) -> str:
+    """A stable id of a `vpr fuse` run: the techniques '+'-joined and a hash of the settings."""
+    digest = hashlib.sha1(json.dumps({"techniques": list(techniques), "eps": eps}, sort_keys=True).encode())
+    return f"{'+'.join(techniques)}-{digest.hexdigest()[:8]}"
+
+
+def write_fuse(lake: Lake, dataset: str, techniques: list[str], fused: pl.DataFrame, *, eps: float = EPS,
+               wait: bool = True) -> str:
+    """Store a fixed-set fusion's per-query decisions (fuse_decisions) and its settings
+    (fuse_runs), replacing the run's partitions, in one transaction; returns the run id."""
+    run = fuse_run_id(techniques, eps)
+    keys = [pl.lit(dataset).alias("dataset"), pl.lit(run).alias("run")]
+    decisions = fused.with_columns(*keys)
+    meta = pl.DataFrame({"dataset": [dataset], "run": [run], "techniques": [list(techniques)],
+                         "combination": ["+".join(techniques)], "eps": [float(eps)],
+                         "created_at": [datetime.now(UTC)]})
+    with lake.transaction(wait=wait) as tx:
+        for table, frame in (("fuse_decisions", decisions), ("fuse_runs", meta)):
+            if schema(table).kind != "result":
+                raise VprError(f"table {table} is not a result table")
+            tx.replace(table, dataset=dataset, run=run)
+            tx.write(table, frame.select(schema(table).column_names), origin="vpr fuse")
+    return run

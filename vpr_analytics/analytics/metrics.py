@@ -1,7 +1,7 @@
 """Metrics of SPEC section 1: accuracy, R@N, the PR curve, AUC-PR, PR0, RP100, EP, F1max, mAP.
 
 Every statistic is a SQL file under sql/metrics/. The PR statistics read one shape,
-`system_outcomes(system, query_id, correct, score)`, registered with the engine: an
+`scored_outcomes(system, query_id, correct, score)`, registered with the engine: an
 ensemble's frame as given, or a dataset's techniques mapped into it by
 `metrics/technique_outcomes` (system = technique, score = top-1 score). So techniques and
 ensembles (SwitchHit, fusion, voting) are measured by the same SQL.
@@ -24,7 +24,7 @@ from ..errors import VprError
 
 RECALL_BASES = ("all", "queries")
 DEFAULT_NS = (1, 5, 10, 20)
-OUTCOME_VIEW = "system_outcomes"
+OUTCOME_VIEW = "scored_outcomes"
 CURVE_VIEW = "system_pr_curve"
 SYSTEM_COLUMNS = ["system", "n_queries", "n_correct", "accuracy", "auc_pr", "pr0", "rp100", "ep", "f1_max"]
 CURVE_COLUMNS = ["system", "threshold", "precision", "recall"]
@@ -92,7 +92,7 @@ def _checked_outcomes(outcomes: pl.DataFrame) -> pl.DataFrame:
 
 
 def _register_curve(engine: Engine, outcomes: pl.DataFrame, recall_base: str, n_with_gt: int | None) -> pl.DataFrame:
-    """Register `outcomes` as system_outcomes and its PR curve as system_pr_curve; return the curve."""
+    """Register `outcomes` as scored_outcomes and its PR curve as system_pr_curve; return the curve."""
     check_recall_base(recall_base)
     frame = _checked_outcomes(outcomes)
     if recall_base == "queries":

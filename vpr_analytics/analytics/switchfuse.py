@@ -8,8 +8,10 @@ units' lists, the MPF baseline (the best `mpf_size` techniques of the training f
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 
 import polars as pl
 
@@ -19,7 +21,8 @@ from ..lake import Lake
 from ..schema import schema
 from . import catalog, fusion
 from .folds import fold_frame
-from .metrics import system_metrics, technique_outcomes
+from .metrics import system_metrics
+from .significance import comparison_family, with_wilson
 from .switchhit import SwitchHitConfig, switchhit_decisions
 from .units import Unit, resolve_units, union_techniques
 
@@ -39,22 +42,50 @@ class SwitchFuseResult:
     selections: pl.DataFrame  # query_id, fold, unit, unit_index, technique
     rescue: pl.DataFrame  # query_id, n_selected, n_selected_correct, fused_correct, status
     mpf_choice: pl.DataFrame  # fold, technique, rank, train_n_correct, train_n_queries, train_accuracy
-    system_outcomes: pl.DataFrame  # system, query_id, correct, score
+    system_outcomes: pl.DataFrame  # system, query_id, correct, score, match_ref_id, cost
     params: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    sizes: dict[str, int] = field(default_factory=dict)  # system -> how many techniques it draws on
+
+    @property
+    def run(self) -> str:
+        """The id of the run's settings: switchfuse-<10 hex digits of a hash of `params`>."""
+        return "switchfuse-" + hashlib.sha1(json.dumps(self.params, sort_keys=True).encode()).hexdigest()[:10]
 
 
 def _unit_decisions(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig,
                     system: str) -> pl.DataFrame:
-    """query_id, technique (the pick), correct, score (its posterior), system: SwitchHit on `techniques`."""
+    """query_id, technique (the pick), correct, score (its posterior), system, match_ref_id, cost
+    (techniques_run) and run (the techniques whose scores it needed): SwitchHit on `techniques`.
+
+    A query answered without a switch ran the primary; with switches it ran its path, or every
+    member when the ranking needed them all (techniques_run says which, docs/methods.md §4)."""
     dec = switchhit_decisions(engine, dataset, list(techniques), config)
     return dec.select(pl.col("query_id").cast(pl.Int32), pl.col("chosen").alias("technique"), "correct",
-                      pl.col("posterior").cast(pl.Float64).alias("score"), pl.lit(system).alias("system"))
+                      pl.col("posterior").cast(pl.Float64).alias("score"), pl.lit(system).alias("system"),
+                      pl.col("top1_ref_id").cast(pl.Int32).alias("match_ref_id"),
+                      pl.col("techniques_run").cast(pl.Int32).alias("cost"),
+                      pl.when(pl.col("techniques_run") == pl.col("path").list.len()).then(pl.col("path"))
+                      .otherwise(pl.lit(list(techniques), pl.List(pl.String))).alias("ran"))
 
 
-def _outcomes(frame: pl.DataFrame, system: str) -> pl.DataFrame:
+OUTCOME_COLUMNS = ["system", "query_id", "correct", "score", "match_ref_id", "cost"]
+
+
+def _outcomes(frame: pl.DataFrame, system: str, cost: pl.Expr | None = None) -> pl.DataFrame:
+    """A fused result as system outcome rows; cost = the techniques fused unless given."""
     return frame.select(pl.lit(system).alias("system"), pl.col("query_id").cast(pl.Int64), "correct",
-                        pl.col("fused_score").alias("score"))
+                        pl.col("fused_score").alias("score"), pl.col("fused_ref_id").cast(pl.Int32).alias("match_ref_id"),
+                        (pl.col("n_fused") if cost is None else cost).cast(pl.Int32).alias("cost"))
+
+
+def _alone(engine: Engine, dataset: str, techniques: list[str]) -> pl.DataFrame:
+    """Each technique alone as system outcome rows (top-1 match and score, cost 1)."""
+    frame = engine.query("SELECT technique AS system, query_id, correct, CAST(top1_score AS DOUBLE) AS score, "
+                         "top1_ref_id AS match_ref_id, 1 AS cost FROM outcomes WHERE dataset = $dataset "
+                         "ORDER BY technique, query_id", {"dataset": dataset})
+    return frame.filter(pl.col("system").is_in(techniques)).with_columns(
+        pl.col("query_id").cast(pl.Int64), pl.col("match_ref_id").cast(pl.Int32), pl.col("cost").cast(pl.Int32))
 
 
 def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHitConfig, *,
@@ -67,7 +98,7 @@ def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHi
     folds = fold_frame(query_ids, config.folds, config.fold_order, config.seed)
     union = union_techniques(units)
 
-    picks, systems = [], []
+    picks, systems, ran = [], [], []
     for index, unit in enumerate(units):
         if len(unit.techniques) == 1:
             notes.append(f"unit {unit.name} has one technique in this dataset ({unit.techniques[0]}): it picks it always")
@@ -75,9 +106,14 @@ def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHi
         dec = _unit_decisions(engine, dataset, list(unit.techniques), config, f"switchhit_{unit.name}")
         picks.append(dec.select(pl.col("query_id").cast(pl.Int32), pl.lit(unit.name).alias("unit"),
                                 pl.lit(index, pl.Int32).alias("unit_index"), "technique"))
-        systems.append(dec.select("system", pl.col("query_id").cast(pl.Int64), "correct", "score"))
+        ran.append(dec.select("query_id", pl.col("ran").alias("technique")).explode("technique"))
+        systems.append(dec.select("system", pl.col("query_id").cast(pl.Int64), "correct", "score", "match_ref_id",
+                                  "cost"))
     union_dec = _unit_decisions(engine, dataset, union, config, "switchhit_union")
-    systems.append(union_dec.select("system", pl.col("query_id").cast(pl.Int64), "correct", "score"))
+    systems.append(union_dec.select("system", pl.col("query_id").cast(pl.Int64), "correct", "score", "match_ref_id",
+                                    "cost"))
+    # SwitchFuse's cost per query: every technique some unit ran (the fused ones among them)
+    ran_per_query = pl.concat(ran).group_by("query_id").agg(pl.col("technique").n_unique().alias("n_ran"))
 
     selections = (pl.concat(picks).join(folds, on="query_id", how="left")
                   .select("query_id", "fold", "unit", "unit_index", "technique").sort("query_id", "unit_index"))
@@ -89,12 +125,12 @@ def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHi
     fuse_all = fusion.fuse_fixed(engine, dataset, union, eps=eps)
     notes += [n for n in (fusion.exactness_note(f, name) for f, name in
                           ((fused, "switchfuse"), (mpf_fused, "mpf"), (fuse_all, "fuse_all"))) if n]
-    alone = technique_outcomes(engine, dataset, union)
+    alone = _alone(engine, dataset, union)
+    fused_cost = fused.join(ran_per_query, on="query_id", how="left")
 
-    outcomes = pl.concat([_outcomes(fused, "switchfuse"), *systems, _outcomes(mpf_fused, "mpf"),
-                          _outcomes(fuse_all, "fuse_all"),
-                          alone.select("system", pl.col("query_id").cast(pl.Int64), "correct",
-                                       pl.col("score").cast(pl.Float64))], how="vertical_relaxed")
+    outcomes = pl.concat([_outcomes(fused_cost, "switchfuse", pl.col("n_ran")), *systems, _outcomes(mpf_fused, "mpf"),
+                          _outcomes(fuse_all, "fuse_all"), alone.select(OUTCOME_COLUMNS)],
+                         how="vertical_relaxed")
     order = ["switchfuse", *[f"switchhit_{u.name}" for u in units], "switchhit_union", "mpf", "fuse_all",
              *sorted(union)]
     summary = (system_metrics(engine, outcomes)
@@ -108,8 +144,11 @@ def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHi
                  .sort("query_id"))
     params = {**dataclasses.asdict(config), "mpf_size": mpf_size, "eps": eps, "units_file": source,
               "units": {u.name: list(u.techniques) for u in units}}
+    sizes = {"switchfuse": len(union), **{f"switchhit_{u.name}": len(u.techniques) for u in units},
+             "switchhit_union": len(union), "mpf": min(mpf_size, len(union)), "fuse_all": len(union),
+             **{t: 1 for t in union}}
     return SwitchFuseResult(dataset, units, summary, decisions, selections, rescue, mpf_choice, outcomes,
-                            params, notes)
+                            params, notes, sizes)
 
 
 def result_tables(result: SwitchFuseResult) -> dict[str, pl.DataFrame]:
@@ -121,9 +160,12 @@ def result_tables(result: SwitchFuseResult) -> dict[str, pl.DataFrame]:
                  .join(fused_sets, on="query_id")
                  .join(result.rescue.select("query_id", "n_selected_correct", pl.col("status").alias("rescue_status")),
                        on="query_id"))
+    summary = with_wilson(result.summary, after=None).with_columns(
+        ds, pl.lit(json.dumps(result.params, sort_keys=True)).alias("params"), pl.lit(result.run).alias("run"),
+        pl.lit(datetime.now(UTC)).alias("created_at"),
+        pl.col("system").replace_strict(result.sizes, default=None, return_dtype=pl.Int32).alias("n_techniques"))
     return {
-        "switchfuse_summary": result.summary.with_columns(ds, pl.lit(json.dumps(result.params, sort_keys=True))
-                                                          .alias("params")),
+        "switchfuse_summary": summary,
         "switchfuse_decisions": decisions.with_columns(ds),
         "switchfuse_selections": result.selections.with_columns(ds),
         "switchfuse_mpf_choice": result.mpf_choice.with_columns(ds),
@@ -141,3 +183,22 @@ def write_switchfuse(lake: Lake, result: SwitchFuseResult, *, wait: bool = True)
         for name, frame in tables.items():
             tx.replace(name, dataset=result.dataset)
             tx.write(name, frame.select(schema(name).column_names), origin=f"switchfuse {result.dataset}")
+
+
+COMPARE_COLUMNS = ["first", "second", "n_first_only", "n_second_only", "z", "p", "p_holm", "significant",
+                   "z_significant"]
+
+
+def switchfuse_comparison(engine: Engine, result: SwitchFuseResult) -> pl.DataFrame:
+    """Each ensemble system of the run against the dataset's best single technique and against
+    MPF (first = the system, second = the reference), one Holm family (docs/methods.md §7).
+    Columns COMPARE_COLUMNS."""
+    from .leaderboard import best_technique
+
+    best = best_technique(engine, result.dataset)
+    long = result.system_outcomes.select("system", "query_id", "correct")
+    if best not in long["system"].unique().to_list():
+        long = pl.concat([long, _alone(engine, result.dataset, [best]).select("system", "query_id", "correct")])
+    techniques = set(union_techniques(result.units))
+    ensembles = [s for s in result.summary["system"].to_list() if s not in techniques]
+    return comparison_family(engine, long, ensembles, [best, "mpf"], pairs=False, p_name="p").select(COMPARE_COLUMNS)

@@ -8,15 +8,13 @@ import itertools
 import json
 from datetime import UTC, datetime
 
-import numpy as np
 import polars as pl
-from scipy.stats import binom
 
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from ..results import write_result
-from .significance import Z_CRITICAL, mcnemar, mcnemar_z
+from .significance import reference_counts, with_significance, with_wilson
 from .switchhit import SwitchHitConfig, check_techniques, decide, prepare, runs_frame
 
 SYSTEM = "switchhit"
@@ -52,27 +50,29 @@ def switchhit_summary(decisions: pl.DataFrame, members: pl.DataFrame, techniques
 
 def switchhit_comparison(engine: Engine, decisions: pl.DataFrame, members: pl.DataFrame,
                          techniques: list[str], *, with_metrics: bool = True) -> tuple[pl.DataFrame, str]:
-    """SwitchHit vs each member: McNemar (first = switchhit, second = the member) and, with
-    `with_metrics`, AUC-PR/EP (members with their top-1 score, SwitchHit with its posterior as
-    score); plus the one-line verdict of `verdict`."""
+    """SwitchHit vs each member: n_correct and accuracy with its Wilson interval, with
+    `with_metrics` AUC-PR/EP (members with their top-1 score, SwitchHit with its posterior as
+    score), and McNemar (first = switchhit, second = the member; the members are one Holm
+    family); plus the one-line verdict of `verdict`."""
     long = _scored(decisions, members)
+    n = decisions.height
     if with_metrics:
         from .metrics import system_metrics
 
-        metrics = system_metrics(engine, long).select("system", "n_correct", "accuracy", "auc_pr", "ep")
+        metrics = system_metrics(engine, long).select("system", "n_queries", "n_correct", "accuracy", "auc_pr", "ep")
     else:
-        n = decisions.height
-        metrics = long.group_by("system").agg(pl.col("correct").sum().cast(pl.Int64).alias("n_correct")).with_columns(
+        metrics = long.group_by("system").agg(pl.len().alias("n_queries"),
+                                              pl.col("correct").sum().cast(pl.Int64).alias("n_correct")).with_columns(
             (pl.col("n_correct") / n).alias("accuracy"))
-    sh_correct = decisions.sort("query_id")["correct"].to_numpy()
-    rows = []
-    for t in techniques:
-        m = members.filter(pl.col("system") == t).sort("query_id")["correct"].to_numpy()
-        rows.append({"system": t, **mcnemar(sh_correct, m)})
-    tests = pl.DataFrame(rows, schema={"system": pl.String, "n_first_only": pl.Int64, "n_second_only": pl.Int64,
-                                       "z": pl.Float64, "p_value": pl.Float64, "significant": pl.Boolean})
+    metrics = with_wilson(metrics)
+    # counts in SQL: each member against switchhit, turned round so that first = switchhit
+    counts = reference_counts(engine, long, SYSTEM, techniques)
+    tests = with_significance(counts.select(pl.col("first").alias("system"),
+                                            pl.col("n_second_only").alias("n_first_only"),
+                                            pl.col("n_first_only").alias("n_second_only")), p_name="p_value")
     order = pl.DataFrame({"system": [*techniques, SYSTEM], "_pos": list(range(len(techniques) + 1))})
-    table = order.join(metrics, on="system", how="left").join(tests, on="system", how="left").sort("_pos").drop("_pos")
+    table = (order.join(metrics, on="system", how="left").join(tests, on="system", how="left").sort("_pos")
+             .drop("_pos", "n_queries"))
     return table, verdict(table, techniques)
 
 
@@ -90,13 +90,15 @@ def switchhit_pr_curve(engine: Engine, decisions: pl.DataFrame, members: pl.Data
 
 
 def verdict(table: pl.DataFrame, techniques: list[str]) -> str:
-    """'SwitchHit beat its best member X by N queries (Z = .., p = ..)' or 'did not beat ...'."""
+    """'SwitchHit beat its best member X by N queries (Z = .., p = .., p_holm = ..: significant)'
+    or 'did not beat ...'; "significant" only when p_holm (over the members) is below 0.05."""
     members = table.filter(pl.col("system").is_in(techniques)).with_columns(
         pl.col("system").replace_strict({t: i for i, t in enumerate(techniques)}).alias("_pos"))
     best = members.sort(["n_correct", "_pos"], descending=[True, False]).row(0, named=True)
     sh = table.filter(pl.col("system") == SYSTEM).row(0, named=True)
     gain = int(sh["n_correct"]) - int(best["n_correct"])
-    stats = f"Z = {best['z']:.2f}, p = {best['p_value']:.3g}, {'significant' if best['significant'] else 'not significant'}"
+    stats = (f"Z = {best['z']:.2f}, p = {best['p_value']:.3g}, p_holm = {best['p_holm']:.3g} over "
+             f"{len(techniques)} members: the difference is {'significant' if best['significant'] else 'not significant'}")
     if gain > 0:
         return f"SwitchHit beat its best member {best['system']} by {gain} queries ({stats})"
     if gain == 0:
@@ -120,7 +122,8 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
 
     The evidence is fitted once per technique and fold and shared; all runs are decided
     together. The ranking has one row per run, by accuracy gain over the run's best member
-    (descending; ties in run order), with McNemar of SwitchHit vs that member."""
+    (descending; ties in run order), with McNemar of SwitchHit vs that member; the runs are
+    one Holm family (`significant` = p_holm < 0.05)."""
     techniques = check_techniques(techniques, minimum=2)
     lists = combination_runs(techniques, size)
     prepared = prepare(engine, dataset, techniques, config)
@@ -145,34 +148,23 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
         (pl.col("n_switches") > 0).mean().alias("share_switched"),
         pl.col("techniques_run").mean().alias("mean_techniques_run"),
     ).sort("run"))
-    z = mcnemar_z(per_run["n_first_only"].to_numpy(), per_run["n_second_only"].to_numpy())
-    p = binomial_p_many(per_run["n_first_only"].to_numpy(), per_run["n_second_only"].to_numpy())
+    per_run = with_significance(per_run, p_name="p_value")
     names = pl.DataFrame({"run": list(range(len(lists))), "primary": [r[0] for r in lists],
                           "techniques": [",".join(r) for r in lists]}, schema_overrides={"run": pl.Int32})
     ranking = (names.join(per_run, on="run")
-               .with_columns(pl.Series("z", z), pl.Series("p_value", p, dtype=pl.Float64),
-                             pl.Series("significant", np.abs(z) >= Z_CRITICAL))
                .with_columns((pl.col("n_correct") - pl.col("best_member_n_correct")).alias("gain_queries"),
                              (pl.col("n_correct") / pl.col("n_queries")).alias("accuracy"),
                              (pl.col("best_member_n_correct") / pl.col("n_queries")).alias("best_member_accuracy"))
                .with_columns((pl.col("accuracy") - pl.col("best_member_accuracy")).alias("accuracy_gain"))
                .sort(["gain_queries", "run"], descending=[True, False])
                .with_row_index("rank", offset=1)
-               .select("rank", "techniques", "primary", "n_queries", "n_correct", "accuracy", "best_member",
-                       "best_member_n_correct", "best_member_accuracy", "gain_queries", "accuracy_gain",
-                       "n_first_only", "n_second_only", "z", "p_value", "significant", "share_switched",
-                       "mean_techniques_run"))
+               .pipe(with_wilson)
+               .select("rank", "techniques", "primary", "n_queries", "n_correct", "accuracy", "accuracy_low",
+                       "accuracy_high", "best_member", "best_member_n_correct", "best_member_accuracy",
+                       "gain_queries", "accuracy_gain", "n_first_only", "n_second_only", "z", "p_value", "p_holm",
+                       "significant", "z_significant", "share_switched", "mean_techniques_run"))
     combos = names.select("run", pl.col("techniques").str.replace_all(",", "+").alias("combination"))
     return ranking, decisions.join(combos, on="run").drop("run")
-
-
-def binomial_p_many(n_first_only: np.ndarray, n_second_only: np.ndarray) -> np.ndarray:
-    """significance.binomial_p element-wise, vectorised: at p = 0.5 the binomial is symmetric,
-    so the exact two-sided p of k in n trials is min(1, 2 * P(X <= min(k, n - k))); 1.0 when
-    n = 0 (tested equal to scipy's binomtest)."""
-    k = np.minimum(n_first_only, n_second_only)
-    n = n_first_only + n_second_only
-    return np.where(n > 0, np.minimum(1.0, 2.0 * binom.cdf(k, np.maximum(n, 1), 0.5)), 1.0)
 
 
 def run_id(techniques: list[str], config: SwitchHitConfig, prefix: str | None = None) -> str:

@@ -14,6 +14,7 @@ import json
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
 
 import polars as pl
 
@@ -192,11 +193,13 @@ def vote_decisions(engine: Engine, dataset: str, techniques: Sequence[str], sche
 
 def vote_summary(engine: Engine, decisions: pl.DataFrame, *, n_voters: int, top_k: int) -> pl.DataFrame:
     """Per scheme: scheme, n_correct, accuracy, auc_pr, ep, condorcet_winner_share, n_queries,
-    n_voters, top_k (rows in the order of first appearance in `decisions`).
+    n_voters, top_k, accuracy_low, accuracy_high (the accuracy's Wilson 95 % interval; rows in
+    the order of first appearance in `decisions`).
 
     n_correct out of n_queries are the thesis's "performance bounds" (radar charts).
     """
     from .metrics import system_metrics
+    from .significance import with_wilson
 
     order = decisions["scheme"].unique(maintain_order=True)
     metrics = system_metrics(engine, decisions.select(pl.col("scheme").alias("system"), "query_id", "correct", "score"))
@@ -210,15 +213,40 @@ def vote_summary(engine: Engine, decisions: pl.DataFrame, *, n_voters: int, top_
         .select("scheme", pl.col("n_correct").cast(pl.Int64), "accuracy", "auc_pr", "ep", "condorcet_winner_share",
                 pl.col("n_queries").cast(pl.Int64), pl.lit(n_voters, pl.Int32).alias("n_voters"),
                 pl.lit(top_k, pl.Int32).alias("top_k"))
+        .pipe(with_wilson, after=None)
     )
 
 
-def vote_significance(engine: Engine, decisions: pl.DataFrame) -> pl.DataFrame:
-    """McNemar Z and exact p (SPEC 7) for every ordered pair of schemes."""
-    from .significance import mcnemar_pairs
+def vote_significance(engine: Engine, decisions: pl.DataFrame, dataset: str | None = None,
+                      voters: Sequence[str] | None = None, config: VoteConfig = VoteConfig()) -> pl.DataFrame:
+    """McNemar (docs/methods.md §7) for every pair of schemes once (first = the better) and, given
+    the dataset and voters, each scheme against the dataset's best single technique and against
+    MPF over the voters (the `min(3, voters)` with the best training-fold accuracy fused, folds of
+    `config`); all rows are one Holm family. Columns PAIR_COLUMNS of `significance`."""
+    from .significance import comparison_family
 
     schemes = decisions["scheme"].unique(maintain_order=True).to_list()
-    return mcnemar_pairs(engine, decisions.select(pl.col("scheme").alias("system"), "query_id", "correct"), schemes)
+    long = decisions.select(pl.col("scheme").alias("system"), "query_id", "correct")
+    references: list[str] = []
+    if dataset is not None:
+        from . import fusion
+        from .leaderboard import best_technique
+        from .voting_folds import query_folds
+
+        best = best_technique(engine, dataset)
+        tech = engine.query("SELECT technique AS system, query_id, correct FROM outcomes "
+                            "WHERE dataset = $dataset AND technique = $technique",
+                            {"dataset": dataset, "technique": best})
+        pool = list(voters) if voters else dataset_techniques(engine, dataset)
+        folds = query_folds(decisions["query_id"], config)
+        fused, _ = fusion.mpf(engine, dataset, pool, folds, size=min(3, len(pool)))
+        mpf = fused.select(pl.lit(MPF).alias("system"), "query_id", "correct")
+        long = pl.concat([long, tech, mpf], how="vertical_relaxed")
+        references = [best, MPF]
+    return comparison_family(engine, long, schemes, references)
+
+
+MPF = "mpf"
 
 
 def run_id(voters: Sequence[str], config: VoteConfig) -> str:
@@ -235,7 +263,8 @@ def write_vote(lake: Lake, dataset: str, voters: Sequence[str], config: VoteConf
     run = run_id(voters, config)
     keys = [pl.lit(dataset).alias("dataset"), pl.lit(run).alias("run")]
     rows = summary.with_columns(*keys, pl.lit(list(voters), pl.List(pl.String)).alias("techniques"),
-                                pl.lit(config.folds, pl.Int32).alias("folds"))
+                                pl.lit(config.folds, pl.Int32).alias("folds"),
+                                pl.lit(datetime.now(UTC)).alias("created_at"))
     per_query = decisions.with_columns(*keys)
     for table in ("vote_summary", "vote_decisions"):
         if schema(table).kind != "result":

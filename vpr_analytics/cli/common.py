@@ -53,10 +53,24 @@ class Context:
 
 pass_ctx = click.make_pass_decorator(Context)
 
-format_option = click.option(
-    "--format", "fmt", type=click.Choice(["table", "csv", "json"]), default="table", show_default=True,
-    help="Output format.",
-)
+_WIDE, _COLUMNS = "vpr_wide", "vpr_columns"
+
+
+def _remember(param_key: str) -> Any:
+    def store(click_ctx: click.Context, _param: click.Parameter, value: Any) -> Any:
+        click_ctx.meta[param_key] = value
+        return value
+    return store
+
+
+def format_option(f: Any) -> Any:
+    """--format table|csv|json, plus --wide and --columns for the table (read by `emit`)."""
+    f = click.option("--columns", "columns", default=None, expose_value=False, callback=_remember(_COLUMNS),
+                     help="Comma-separated columns to print (any format), in that order.")(f)
+    f = click.option("--wide", is_flag=True, expose_value=False, callback=_remember(_WIDE),
+                     help="Table format: every column, however wide.")(f)
+    return click.option("--format", "fmt", type=click.Choice(["table", "csv", "json"]), default="table",
+                        show_default=True, help="Output format.")(f)
 
 
 def dataset_option(**kw: Any) -> Any:
@@ -96,19 +110,51 @@ def _json_value(v: Any) -> Any:
     return v
 
 
-def emit(frame: pl.DataFrame, fmt: str, *, title: str | None = None) -> None:
-    """Print a result table as an aligned table, CSV or JSON (a list of row objects)."""
+def _chosen_columns(frame: pl.DataFrame) -> list[str] | None:
+    """The --columns of this command, checked against the frame, or None."""
+    click_ctx = click.get_current_context(silent=True)
+    text = click_ctx.meta.get(_COLUMNS) if click_ctx is not None else None
+    if not text:
+        return None
+    names = [c.strip() for c in str(text).split(",") if c.strip()]
+    unknown = [c for c in names if c not in frame.columns]
+    if unknown:
+        raise VprError(f"--columns: no column {unknown[0]!r}; the table has: {', '.join(frame.columns)}")
+    return list(dict.fromkeys(names))
+
+
+def emit(frame: pl.DataFrame, fmt: str, *, title: str | None = None, columns: list[str] | None = None) -> None:
+    """Print a result table as an aligned table, CSV or JSON (a list of row objects).
+
+    CSV and JSON carry every column at full precision. The table shows `columns` (the
+    command's default selection; all when None), floats to 4 significant digits, fitted to
+    the terminal width; `--wide` shows every column, `--columns a,b` those (in any format).
+    """
+    chosen = _chosen_columns(frame)
+    if chosen is not None:
+        frame = frame.select(chosen)
     if fmt == "csv":
         sys.stdout.write(_csv_frame(frame).write_csv(float_precision=None))
     elif fmt == "json":
         rows = [{k: _json_value(v) for k, v in row.items()} for row in frame.to_dicts()]
         sys.stdout.write(json.dumps(rows, indent=2, default=str) + "\n")
     else:
+        from .tables import render
+
+        click_ctx = click.get_current_context(silent=True)
+        wide = bool(click_ctx.meta.get(_WIDE)) if click_ctx is not None else False
+        fit = chosen is None and not wide
+        left_out: list[str] = []
+        if fit and columns is not None:
+            left_out = [c for c in frame.columns if c not in columns]
+            frame = frame.select([c for c in columns if c in frame.columns])
         if title:
             click.echo(click.style(title, bold=True))
-        with pl.Config(tbl_rows=-1, tbl_cols=-1, tbl_width_chars=200, fmt_str_lengths=80,
-                       tbl_hide_dataframe_shape=True, tbl_hide_column_data_types=True, float_precision=4):
-            click.echo(str(_csv_frame(frame)))
+        out = render(frame, fit=fit)
+        click.echo(out.text)
+        left_out = out.hidden + left_out
+        if left_out:
+            note(f"not shown: {', '.join(left_out)} (--wide: every column; --columns a,b: those)")
 
 
 def _csv_frame(frame: pl.DataFrame) -> pl.DataFrame:

@@ -10,7 +10,7 @@ import polars as pl
 
 from ..analytics import fusion
 from ..analytics.metrics import system_metrics
-from ..analytics.switchfuse import SUMMARY_COLUMNS, switchfuse, write_switchfuse
+from ..analytics.switchfuse import SUMMARY_COLUMNS, switchfuse, switchfuse_comparison, write_switchfuse
 from ..analytics.switchhit import ORDERS, RANKINGS, REFERENCES, SwitchHitConfig
 from ..analytics.units import load_units
 from ..engine import Engine
@@ -42,10 +42,16 @@ def _metrics_quietly(engine: Engine, outcomes: pl.DataFrame) -> pl.DataFrame:
 @dataset_option()
 @click.option("--techniques", "-t", multiple=True,
               help="Techniques to fuse, comma-separated or repeated (default: all of the dataset's).")
+@click.option("--save/--no-save", default=True, show_default=True,
+              help="Write the per-query decisions to the lake (fuse_decisions, fuse_runs).")
 @format_option
 @pass_ctx
-def fuse_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: str) -> None:
-    """Fuse a fixed set of techniques for every query: normalise, sum, argmax (SPEC 5)."""
+def fuse_command(ctx: Context, dataset: str, techniques: tuple[str, ...], save: bool, fmt: str) -> None:
+    """Fuse a fixed set of techniques for every query: normalise, sum, argmax (docs/methods.md §5).
+
+    The per-query decisions are stored as run <techniques>-<hash> (system fuse:<t1>+<t2>+...
+    in the view system_outcomes and `vpr leaderboard`).
+    """
     ds = require_dataset(ctx, dataset)
     chosen = require_techniques(ctx, ds, techniques)
     if not techniques:
@@ -58,6 +64,9 @@ def fuse_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: s
     summary = _metrics_quietly(ctx.engine, outcomes)
     row = summary.select("system", pl.lit(chosen, pl.List(pl.String)).alias("techniques"),
                          "n_correct", "accuracy", "auc_pr", "ep")
+    if save:
+        run = fusion.write_fuse(ctx.lake, ds, chosen, fused, wait=not ctx.no_wait)
+        note(f"results stored in fuse_decisions and fuse_runs as run {run}")
     emit(row, fmt)
 
 
@@ -78,20 +87,23 @@ def fuse_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: s
 @click.option("--mpf-size", type=int, default=3, show_default=True, help="How many techniques MPF fuses.")
 @click.option("--decisions", is_flag=True, help="Print the per-query table instead of the summary.")
 @click.option("--rescue", is_flag=True, help="Print the rescue analysis (thesis fig. 5.9) instead of the summary.")
+@click.option("--compare", is_flag=True,
+              help="Print each ensemble system against the best single technique and MPF: McNemar Z, exact p, "
+                   "Holm's p_holm (docs/methods.md §7), instead of the summary.")
 @click.option("--list", "list_queries", is_flag=True, help="With --rescue: list the rescued and lost queries.")
 @format_option
 @pass_ctx
 def switchfuse_command(ctx: Context, dataset: str, units_file: Path | None, threshold: float, folds: int,
                        bins: int, likelihood: str, alpha: float, calibration: str, evidence: str, fold_order: str,
                        seed: int, ranking: str, reference: str, unit_order: str, mpf_size: int, decisions: bool,
-                       rescue: bool, list_queries: bool, fmt: str) -> None:
+                       rescue: bool, compare: bool, list_queries: bool, fmt: str) -> None:
     """SwitchFuse: each unit picks a technique per query by SwitchHit; the picks are fused (SPEC 5).
 
     Prints one row per system: switchfuse, switchhit_<unit>, switchhit_union, mpf, fuse_all
     and each technique of the units. Results are written to the lake's switchfuse_* tables.
     """
-    if decisions and rescue:
-        raise VprError("give either --decisions or --rescue, not both")
+    if sum((decisions, rescue, compare)) > 1:
+        raise VprError("give one of --decisions, --rescue and --compare")
     if list_queries and not rescue:
         raise VprError("--list goes with --rescue")
     ds = require_dataset(ctx, dataset)
@@ -117,6 +129,11 @@ def switchfuse_command(ctx: Context, dataset: str, units_file: Path | None, thre
         emit(listed, fmt)
     elif rescue:
         emit(fusion.rescue_counts(result.rescue), fmt)
+    elif compare:
+        table = switchfuse_comparison(ctx.engine, result)
+        emit(table, fmt, title=f"SwitchFuse on {ds}: each system against the best single technique and MPF "
+                               "(first = the system); significant = p_holm < 0.05",
+             columns=["first", "second", "n_first_only", "n_second_only", "z", "p", "p_holm", "significant"])
     else:
         emit(result.summary.select(SUMMARY_COLUMNS), fmt)
 

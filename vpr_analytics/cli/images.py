@@ -139,7 +139,7 @@ def registry_command(registry_files: tuple[Path, ...], fmt: str) -> None:
         "gt": [e.gt_rule + (f" +-{e.gt_n}" if e.gt_n is not None else f" {e.gt_file}") for e in entries],
         "downloadable": [any(s.kind == "archive" for s in e.sources) for e in entries],
         "origin": [e.origin for e in entries],
-    }).sort("dataset"), fmt)
+    }).sort("dataset"), fmt, columns=["dataset", "title", "queries", "refs", "gt", "downloadable"])
 
 
 def register(group: click.Group) -> None:

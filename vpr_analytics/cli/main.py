@@ -29,6 +29,7 @@ COMMAND_MODULES = [
     "vpr_analytics.cli.images",
     "vpr_analytics.cli.report",
     "vpr_analytics.cli.voting",
+    "vpr_analytics.cli.leaderboard",
 ]
 
 

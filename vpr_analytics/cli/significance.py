@@ -1,4 +1,4 @@
-"""`vpr mcnemar`: SPEC 7 significance of the difference of every ordered pair of techniques."""
+"""`vpr mcnemar`: significance of the difference of every pair of techniques (docs/methods.md §7)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,11 @@ from .common import Context, emit, format_option, pass_ctx, require_dataset, req
 @click.option("--save/--no-save", default=True, show_default=True, help="Also write the result table to the lake.")
 @pass_ctx
 def mcnemar_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: str, save: bool) -> None:
-    """N_sf, N_fs, signed Z = (N_sf - N_fs) / sqrt(N_sf + N_fs), exact binomial p, |Z| >= 1.96.
+    """Every pair of techniques once (first = the better): N_sf, N_fs, Z, exact p, Holm's p_holm.
+
+    Z = (N_sf - N_fs) / sqrt(N_sf + N_fs); p_value is the exact two-sided binomial p;
+    significant = p_holm < 0.05 over the pairs shown; z_significant = |Z| >= 1.96 (the
+    thesis's rule). See docs/methods.md §7.
 
     Example: vpr mcnemar --dataset corridor --technique netvlad,cohog,hog
     """
@@ -30,7 +34,7 @@ def mcnemar_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt
         full = table if not techniques else mcnemar_pairs(ctx.engine, outcomes, require_techniques(ctx, ds, None))
         write_result(ctx.lake, "mcnemar_pairs", full.with_columns(pl.lit(ds).alias("dataset")),
                      wait=not ctx.no_wait, dataset=ds)
-    emit(table, fmt, title=f"McNemar on {ds}")
+    emit(table, fmt, title=f"McNemar on {ds}: each pair once, first = the better; significant = p_holm < 0.05")
 
 
 def register(group: click.Group) -> None:

@@ -32,6 +32,13 @@ from .common import (
 )
 
 
+EVIDENCE_COLUMNS = ["fold", "bin", "z_lower", "z_upper", "n_bin", "n_match_bin", "prior_match", "likelihood_match",
+                    "likelihood_mismatch", "posterior_match", "bayes_factor"]
+COMBINATION_COLUMNS = ["rank", "techniques", "n_correct", "gain_queries", "z", "p_holm", "significant"]
+COMPARE_COLUMNS = ["system", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "z", "p_value", "p_holm",
+                   "significant"]
+
+
 def evidence_options(f: Any) -> Any:
     """The SPEC 3 flags shared by both commands (defaults as SPEC states them)."""
     for opt in reversed([
@@ -69,7 +76,7 @@ def evidence_command(ctx: Context, dataset: str, technique: str, bins: int, like
     tech = techs[0]
     config = EvidenceConfig(bins=bins, likelihood=likelihood, alpha=alpha, calibration=calibration, evidence=evidence)
     emit(evidence_table(ctx.engine, ds, tech, config, folds=folds, fold=fold, fold_order=fold_order, seed=seed), fmt,
-         title=f"evidence of {tech} on {ds}")
+         title=f"evidence of {tech} on {ds}", columns=EVIDENCE_COLUMNS)
 
 
 @click.command("switchhit")
@@ -86,7 +93,9 @@ def evidence_command(ctx: Context, dataset: str, technique: str, bins: int, like
 @click.option("--order", type=click.Choice(ORDERS), default="complementarity", show_default=True,
               help="sequential: try in list order (thesis Algorithm 1), ignoring --ranking.")
 @click.option("--decisions", "show_decisions", is_flag=True, help="Print the per-query decisions.")
-@click.option("--compare", is_flag=True, help="Print SwitchHit vs each member: McNemar, AUC-PR and EP.")
+@click.option("--compare", is_flag=True,
+              help="Print SwitchHit vs each member: accuracy with its Wilson interval, AUC-PR, EP, McNemar Z, exact p "
+                   "and Holm's p_holm over the members.")
 @click.option("--pr-curve", "pr_curve", is_flag=True,
               help="Print the PR curves: SwitchHit's posterior as score, each member's top-1 score.")
 @click.option("--all-combinations", "combo_size", type=int, default=None,
@@ -110,10 +119,12 @@ def switchhit_command(ctx: Context, dataset: str, techniques: str | None, thresh
         if save:
             save_decisions(ctx.lake, ds, decisions, techs, config, run=run_id(techs, config, f"all{combo_size}"),
                            wait=not ctx.no_wait)
-        emit(ranking_frame, fmt, title=f"SwitchHit, every {combo_size}-combination on {ds}")
+        emit(ranking_frame, fmt, title=f"SwitchHit, every {combo_size}-combination on {ds}",
+             columns=COMBINATION_COLUMNS)
         wins = ranking_frame.filter(pl.col("gain_queries") > 0)
         note(f"SwitchHit beat its best member in {wins.height} of {ranking_frame.height} runs "
-             f"({wins.filter(pl.col('significant')).height} significantly, |Z| >= 1.96)")
+             f"({wins.filter(pl.col('significant')).height} significantly: exact p, Holm over the "
+             f"{ranking_frame.height} runs; {wins.filter(pl.col('z_significant')).height} with |Z| >= 1.96)")
         return
     techs = _techniques(ctx, ds, techniques, minimum=2)
     decisions = switchhit_decisions(ctx.engine, ds, techs, config)
@@ -126,7 +137,8 @@ def switchhit_command(ctx: Context, dataset: str, techniques: str | None, thresh
     elif pr_curve:
         emit(switchhit_pr_curve(ctx.engine, decisions, members), fmt, title=f"PR curves on {ds}")
     elif compare:
-        emit(table, fmt, title=f"SwitchHit vs its members on {ds} (McNemar: first = switchhit)")
+        emit(table, fmt, title=f"SwitchHit vs its members on {ds} (McNemar: first = switchhit; Holm over the members)",
+             columns=COMPARE_COLUMNS)
     else:
         emit(switchhit_summary(decisions, members, techs), fmt, title=f"SwitchHit {','.join(techs)} on {ds}")
     note(line)

@@ -21,6 +21,10 @@ from .common import (
 )
 
 
+PAIR_DEFAULT = ["first", "second", "n_first_only", "n_second_only", "z", "p_value", "p_holm", "significant"]
+SUMMARY_DEFAULT = ["scheme", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "auc_pr", "ep", "n_voters"]
+
+
 def _n_queries(ctx: Context, dataset: str) -> int:
     rows = ctx.engine.query("SELECT n_queries FROM datasets WHERE dataset = $dataset", {"dataset": dataset})
     return int(rows["n_queries"][0])
@@ -50,7 +54,9 @@ def _schemes(ctx: Context, dataset: str, spec: str, folds: int) -> list[str]:
               help="How queries are split into folds.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of --fold-order random.")
 @click.option("--decisions", is_flag=True, help="Print the per-query winners instead of the summary.")
-@click.option("--significance", is_flag=True, help="Print McNemar Z and p for every pair of schemes instead.")
+@click.option("--significance", is_flag=True,
+              help="Print McNemar Z, exact p and Holm's p_holm for every pair of schemes once, and each scheme "
+                   "against the best single technique and MPF, instead.")
 @format_option
 @pass_ctx
 def vote_command(ctx: Context, dataset: str, techniques: tuple[str, ...], scheme: str, top_k: int, folds: int,
@@ -76,9 +82,15 @@ def vote_command(ctx: Context, dataset: str, techniques: tuple[str, ...], scheme
     if decisions:
         emit(per_query.select(voting.DECISION_COLUMNS), fmt)
     elif significance:
-        emit(voting.vote_significance(ctx.engine, per_query), fmt)
+        table = voting.vote_significance(ctx.engine, per_query, ds, voters, config)
+        from ..analytics.leaderboard import best_technique
+
+        note(f"references: {best_technique(ctx.engine, ds)} (the best single technique of {ds}) and mpf (the "
+             f"{min(3, len(voters))} voters with the best training-fold accuracy fused, --folds {folds})")
+        emit(table, fmt, title=f"Voting on {ds}: each pair once (first = the better), then each scheme against the "
+                               "best single technique and MPF; significant = p_holm < 0.05", columns=PAIR_DEFAULT)
     else:
-        emit(summary, fmt)
+        emit(summary, fmt, columns=SUMMARY_DEFAULT)
 
 
 def register(group: click.Group) -> None:
