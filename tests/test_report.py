@@ -100,24 +100,26 @@ def test_sections_follow_the_inputs(tmp_path: Path) -> None:
         with Engine(lake.root) as engine:
             return [s.id for s in build_sections(ReportData(engine, lake, ["alpha"]))]
 
-    assert sections() == ["techniques"]  # only outcomes: no result table yet
+    # only outcomes, no result table yet: the findings (the best single technique) and the techniques
+    assert sections() == ["findings", "techniques"]
     runner = CliRunner()
     assert runner.invoke(cli, ["--lake", str(lake.root), "complementarity", "--dataset", "alpha"]).exit_code == 0
-    assert sections() == ["techniques", "complementarity"]
+    assert sections() == ["findings", "techniques", "complementarity"]
     result = runner.invoke(cli, ["--lake", str(lake.root), "switchhit", "--dataset", "alpha",
                                  "--techniques", "netvlad,hog,cohog"])
     assert result.exit_code == 0, result.output
-    assert sections() == ["techniques", "complementarity", "switchhit"]
+    assert sections() == ["findings", "techniques", "complementarity", "switchhit"]
     assert runner.invoke(cli, ["--lake", str(lake.root), "vote", "--dataset", "alpha"]).exit_code == 0
-    assert sections() == ["techniques", "complementarity", "switchhit", "voting"]
+    assert sections() == ["findings", "techniques", "complementarity", "switchhit", "voting"]
 
 
 def test_report_of_everything(analysed: Lake, tmp_path: Path) -> None:
     out = tmp_path / "r.html"
     with Engine(analysed.root) as engine:
         result = write_report(engine, analysed, ["alpha", "beta"], out)
-    assert result.sections == ["techniques", "complementarity", "switchhit", "switchfuse", "voting"]
+    assert result.sections == ["findings", "techniques", "complementarity", "switchhit", "switchfuse", "voting"]
     text = out.read_text()
+    assert text.index("<section id='findings'") < text.index("<section id='techniques'")
     specs = json.loads(text.split("<script type='application/json' id='vega-specs'>")[1].split("</script>")[0])
     assert len(specs) == result.n_charts == text.count("<figure class='chart'")
     # offline: the only URLs are Vega's schema ids and XML namespaces inside the inlined code

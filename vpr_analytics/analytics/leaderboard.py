@@ -98,5 +98,6 @@ def best_per_family(board: pl.DataFrame) -> pl.DataFrame:
     """The first (best) row of each ensemble family of a sorted leaderboard, families in display order."""
     families = family_order(board["family"].to_list())
     firsts = board.filter(pl.col("family") != TECHNIQUE).group_by("family", maintain_order=True).first()
-    order = pl.DataFrame({"family": families, "_order": list(range(len(families)))})
+    order = pl.DataFrame({"family": families, "_order": list(range(len(families)))},
+                         schema={"family": pl.String, "_order": pl.Int64})
     return firsts.join(order, on="family").sort("_order").drop("_order").select(board.columns)

@@ -6,8 +6,9 @@
 2. every analysis, each by its own `vpr` command run in this process (so each writes its
    result tables exactly as when run by hand): metrics, complementarity, mcnemar, oracle
    subsets, SwitchHit on a default combination, SwitchFuse (when the units' techniques
-   exist), voting with every scheme;
-3. the report.
+   exist), the fusion of every technique, voting with every scheme;
+3. the report, which opens with the findings: every stored system against the best single
+   technique (`vpr leaderboard`).
 A step whose command is not installed, or whose inputs the dataset cannot give (e.g. one
 technique only), is skipped with a note; any other failure stops the pipeline.
 """
@@ -132,6 +133,7 @@ def analysis_steps(lake_root: Path, dataset: str, techniques: list[str], switchh
     combo = switchhit or default_combination(lake_root, dataset, techniques)
     steps.append(Step(f"switchhit {','.join(combo)}", ["switchhit", "--dataset", dataset, "--techniques", ",".join(combo)]))
     steps.append(Step("switchfuse", ["switchfuse", "--dataset", dataset], optional=True))
+    steps.append(Step("fuse", ["fuse", "--dataset", dataset, "--techniques", ",".join(techniques)], optional=True))
     steps.append(Step("vote", ["vote", "--dataset", dataset, "--techniques", ",".join(techniques), "--scheme", "all"],
                       optional=True))
     return steps

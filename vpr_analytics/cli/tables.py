@@ -10,14 +10,14 @@ then shows its first columns and names the ones it leaves out: `--wide` shows th
 
 from __future__ import annotations
 
-import math
 import shutil
 from dataclasses import dataclass
 from typing import Any
 
 import polars as pl
 
-SIG_DIGITS = 4
+from ..display import format_float
+
 MAX_CELL = 40
 MIN_TEXT = 14
 GAP = "  "
@@ -36,13 +36,7 @@ def format_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
-        if math.isnan(value):
-            return "NaN"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        if value == 0:
-            return "0"
-        return f"{value:.{SIG_DIGITS}g}"
+        return format_float(value)
     if isinstance(value, list):
         return ";".join(format_value(v) for v in value)
     text = str(value)

@@ -15,12 +15,12 @@ from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from .data import ReportData
-from .items import ChartItem, Entry, Section, TableItem
+from .items import ChartItem, Entry, Section, TableItem, TextItem
 from .marks import CURVE_POINTS, MAX_MARKS
 from .page import Provenance, render_page
-from .sections import complementarity, switchfuse, switchhit, techniques, voting
+from .sections import complementarity, findings, switchfuse, switchhit, techniques, voting
 
-SECTION_MODULES: list[ModuleType] = [techniques, complementarity, switchhit, switchfuse, voting]
+SECTION_MODULES: list[ModuleType] = [findings, techniques, complementarity, switchhit, switchfuse, voting]
 
 
 def registry() -> dict[str, Entry]:
@@ -32,7 +32,7 @@ def chart_names() -> list[str]:
     return [name for name, e in registry().items() if e.kind == "chart"]
 
 
-def _run(entry: Entry, data: ReportData, datasets: list[str]) -> list[ChartItem | TableItem]:
+def _run(entry: Entry, data: ReportData, datasets: list[str]) -> list[ChartItem | TableItem | TextItem]:
     """The entry's items for `datasets`: a builder returns None (inputs absent), one chart (or
     a table's (title, frame[, note])), or a list of them (e.g. one per SwitchHit run)."""
     with warnings.catch_warnings():  # undefined metrics (NaN) show as such; the CLI notes them elsewhere
@@ -43,10 +43,12 @@ def _run(entry: Entry, data: ReportData, datasets: list[str]) -> list[ChartItem 
     many = built if isinstance(built, list) else [built]
     if entry.kind == "table":
         return [TableItem(entry.name, datasets, *t) for t in many]
+    if entry.kind == "text":
+        return [TextItem(entry.name, datasets, *t) for t in many]
     return [ChartItem(entry.name, datasets, c) for c in many]
 
 
-def build_entry(entry: Entry, data: ReportData) -> list[ChartItem | TableItem]:
+def build_entry(entry: Entry, data: ReportData) -> list[ChartItem | TableItem | TextItem]:
     """The items of one entry: for each dataset (per-dataset entries) or once for all."""
     groups = [[ds] for ds in data.datasets] if entry.per_dataset else [data.datasets]
     return [item for g in groups for item in _run(entry, data, g)]
@@ -89,9 +91,18 @@ def provenance(data: ReportData, parameters: dict[str, str]) -> Provenance:
     ).to_dicts()
     for row in rows:
         row["techniques"] = data.techniques(row["dataset"])
-    return Provenance(version=__version__, lake=str(data.lake.root.resolve()),
+    return Provenance(version=__version__, lake=_shown_path(data.lake.root),
                       generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"), datasets=rows,
                       parameters=parameters)
+
+
+def _shown_path(root: Path) -> str:
+    """The lake as the header shows it: relative to the working directory when inside it."""
+    path = root.resolve()
+    try:
+        return str(path.relative_to(Path.cwd().resolve())) or "."
+    except ValueError:
+        return str(path)
 
 
 @dataclass

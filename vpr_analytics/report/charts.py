@@ -8,27 +8,54 @@ from __future__ import annotations
 from typing import Any
 
 import altair as alt
+import numpy as np
 import polars as pl
 
 from .marks import CORRECT_COLORS, HEIGHT, WIDTH, compact, encode_tooltip, thin_curves, titled
 
 
-def pr_curves(points: pl.DataFrame, title: str, note: str | None = None) -> alt.Chart:
-    """Precision-recall curves, one line per system (columns system, recall, precision, threshold)."""
+def precision_floor(points: pl.DataFrame, step: float = 0.05) -> float:
+    """Lower end of a PR chart's precision axis: the lowest precision drawn, rounded down to
+    `step` (0 when the curves go that low), so curves that stay high are not squashed."""
+    lowest = points["precision"].drop_nulls().drop_nans().min() if points.height else None
+    if lowest is None:
+        return 0.0
+    return max(0.0, float(np.floor(float(lowest) / step) * step))  # type: ignore[arg-type]
+
+
+def pr_curves(points: pl.DataFrame, title: str, note: str | None = None,
+              dashed: list[str] | None = None) -> alt.Chart:
+    """Precision-recall curves, one line per system (columns system, recall, precision, threshold).
+
+    The precision axis starts at `precision_floor` (said in the subtitle when above 0); more
+    than 10 systems get a 20-colour palette; systems in `dashed` (e.g. techniques beside
+    ensembles) are drawn dashed."""
     shown, thin_note = thin_curves(points, "system", ["recall", "precision"])
+    floor = precision_floor(shown)
+    n_systems = shown["system"].n_unique()
+    palette = alt.Scale(scheme="tableau20") if n_systems > 10 else alt.Scale(scheme="tableau10")
+    dashed = dashed or []
+    frame = shown.with_columns(pl.when(pl.col("system").is_in(dashed)).then(pl.lit("technique"))
+                               .otherwise(pl.lit("ensemble")).alias("kind"))
+    encoding: dict[str, Any] = {}
+    if dashed:
+        encoding["strokeDash"] = alt.StrokeDash("kind:N", title="Line", scale=alt.Scale(
+            domain=["ensemble", "technique"], range=[[1, 0], [5, 3]]))
+    zoom = f"precision axis from {floor:.2f}" if floor > 0 else None
     return (
-        alt.Chart(compact(shown))
+        alt.Chart(compact(frame))
         .mark_line(interpolate="step-after", point=False, strokeWidth=1.6)
         .encode(
             x=alt.X("recall:Q", title="Recall", scale=alt.Scale(domain=[0, 1])),
-            y=alt.Y("precision:Q", title="Precision", scale=alt.Scale(domain=[0, 1])),
-            color=alt.Color("system:N", title="System"),
+            y=alt.Y("precision:Q", title="Precision", scale=alt.Scale(domain=[floor, 1], clamp=True)),
+            color=alt.Color("system:N", title="System", scale=palette),
             order=alt.Order("recall:Q"),
             tooltip=encode_tooltip(("system", "nominal", "System"), ("recall", "quantitative", "Recall", ".3f"),
                                    ("precision", "quantitative", "Precision", ".3f"),
                                    ("threshold", "quantitative", "Threshold", ".4g")),
+            **encoding,
         )
-        .properties(title=titled(title, note, thin_note), width=WIDTH, height=HEIGHT)
+        .properties(title=titled(title, note, thin_note, zoom), width=WIDTH, height=HEIGHT)
     )
 
 
@@ -189,3 +216,53 @@ def block_strip(frame: pl.DataFrame, *, y_title: str, title: str, note: str) -> 
         )
         .properties(title=titled(title, note), width=2 * WIDTH, height=max(30 * frame["chosen"].n_unique(), 90))
     )
+
+
+FAMILY_COLORS = {"technique": "#7f7f7f", "switchhit": "#e07a1f", "switchfuse": "#8e5ea2", "fusion": "#2a9d55",
+                 "voting": "#3b6fb6"}
+EXTRA_COLORS = ["#c0392b", "#16a085", "#b8860b", "#5d6d7e", "#d35400"]
+
+
+def family_scale(families: list[str]) -> alt.Scale:
+    """One colour per system family, the same in every chart (unknown families get spare colours)."""
+    known = [f for f in FAMILY_COLORS if f in families]
+    extra = sorted(f for f in set(families) if f not in FAMILY_COLORS)
+    domain = known + extra
+    colors = [FAMILY_COLORS[f] for f in known] + [EXTRA_COLORS[i % len(EXTRA_COLORS)] for i in range(len(extra))]
+    return alt.Scale(domain=domain, range=colors)
+
+
+def accuracy_intervals(frame: pl.DataFrame, title: str, note: str | None = None) -> alt.LayerChart:
+    """Dot and whisker per system: accuracy with its 95 % interval, coloured by family, rows in
+    the frame's order; the reference (column is_reference) drawn as a diamond with a dashed
+    rule at its accuracy. Columns label, family, accuracy, accuracy_low, accuracy_high,
+    n_correct, n_queries, cost, delta_queries, p_holm, significant, is_reference."""
+    frame = frame.with_columns(pl.when(pl.col("is_reference")).then(pl.lit("best single technique"))
+                               .otherwise(pl.lit("system")).alias("marker"))
+    order = frame["label"].to_list()
+    scale = family_scale(frame["family"].unique().to_list())
+    y = alt.Y("label:N", title="System", sort=order, axis=alt.Axis(labelLimit=260))
+    tips = encode_tooltip(("label", "nominal", "System"), ("family", "nominal", "Family"),
+                          ("n_correct", "quantitative", "Correct"), ("n_queries", "quantitative", "Queries"),
+                          ("accuracy", "quantitative", "Accuracy", ".4f"),
+                          ("accuracy_low", "quantitative", "95 % low", ".4f"),
+                          ("accuracy_high", "quantitative", "95 % high", ".4f"),
+                          ("cost", "quantitative", "Techniques run per query", ".3g"),
+                          ("delta_queries", "quantitative", "Queries vs best single"),
+                          ("p_holm", "quantitative", "p_holm", ".3g"), ("significant", "nominal", "Significant"))
+    base = alt.Chart(compact(frame))
+    x_title = "Accuracy (95 % Wilson interval)"
+    whiskers = base.mark_rule(strokeWidth=2).encode(
+        x=alt.X("accuracy_low:Q", title=x_title, scale=alt.Scale(zero=False)),
+        x2="accuracy_high:Q", y=y, color=alt.Color("family:N", title="Family", scale=scale), tooltip=tips)
+    dots = base.mark_point(filled=True, size=70, opacity=1).encode(
+        x=alt.X("accuracy:Q", title=x_title), y=y, color=alt.Color("family:N", title="Family", scale=scale),
+        shape=alt.Shape("marker:N", title="Marker",
+                        scale=alt.Scale(domain=["best single technique", "system"], range=["diamond", "circle"])),
+        tooltip=tips)
+    best = frame.filter(pl.col("is_reference")).select("accuracy", "label")
+    rule = alt.Chart(compact(best)).mark_rule(strokeDash=[4, 3], color="#444").encode(
+        x=alt.X("accuracy:Q", title=x_title), tooltip=encode_tooltip(("label", "nominal", "Best single technique"),
+                                               ("accuracy", "quantitative", "Accuracy", ".4f")))
+    height = max(18 * frame.height, 120)
+    return alt.layer(rule, whiskers, dots).properties(title=titled(title, note), width=WIDTH, height=height)

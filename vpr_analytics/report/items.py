@@ -29,7 +29,26 @@ class TableItem:
     note: str = ""
 
 
-Item = ChartItem | TableItem
+@dataclass
+class Line:
+    """One sentence of a text item; `attrs` become data-* attributes (what it states, for tests)."""
+
+    text: str
+    attrs: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class TextItem:
+    """Sentences shown as a list under a heading (the report's findings)."""
+
+    name: str
+    datasets: list[str]
+    title: str
+    lines: list[Line]
+    note: str = ""
+
+
+Item = ChartItem | TableItem | TextItem
 
 
 @dataclass
@@ -53,4 +72,4 @@ class Entry:
     description: str
     build: Callable[..., Any]
     per_dataset: bool = True
-    kind: str = "chart"  # or "table"
+    kind: str = "chart"  # or "table", or "text" (build returns (title, [Line, ...]))

@@ -14,7 +14,8 @@ from typing import Any
 
 import polars as pl
 
-from .items import ChartItem, Section, TableItem
+from ..display import format_float
+from .items import ChartItem, Section, TableItem, TextItem
 from .render import json_for_script, to_vega, vega_runtime
 
 CSP = ("default-src 'none'; script-src 'unsafe-inline' 'unsafe-eval'; style-src 'unsafe-inline'; "
@@ -37,12 +38,16 @@ figure.chart figcaption{font-size:12px;color:#666;margin-top:4px}
 .tablebox h3{font-size:14px;margin:0 0 6px}
 table.data{border-collapse:collapse;font-size:12px;font-variant-numeric:tabular-nums}
 table.data th,table.data td{border-bottom:1px solid #eee;padding:3px 8px;text-align:right}
-table.data th:first-child,table.data td:first-child{text-align:left}
+table.data th:first-child,table.data td:first-child,table.data td.t{text-align:left}
 table.data thead th{background:#f0f3f6;position:sticky;top:0}
 .vtip{position:fixed;display:none;pointer-events:none;background:rgba(255,255,255,.97);border:1px solid #999;
  border-radius:3px;padding:4px 6px;font-size:12px;z-index:10;box-shadow:0 2px 6px rgba(0,0,0,.2)}
 .vtip th{text-align:right;color:#555;padding-right:6px;font-weight:normal}.vtip td{font-weight:bold}
 p.note{font-size:12px;color:#555;max-width:70em}
+.findings{background:#fff;border:1px solid #ddd;border-left:4px solid #1f3b57;border-radius:4px;padding:10px 16px;
+ flex:1 1 100%;max-width:70em}
+.findings h3{font-size:15px;margin:0 0 6px}.findings ul{margin:0;padding-left:18px}
+.findings li{margin:4px 0;font-size:14px;line-height:1.4}
 footer{padding:10px 28px;font-size:12px;color:#666}
 """
 
@@ -93,8 +98,10 @@ class Provenance:
 def _cell(value: Any) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "&ndash;"
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, float):
-        return f"{value:.3f}"
+        return format_float(value)
     if isinstance(value, list):
         return html.escape(", ".join(str(v) for v in value))
     return html.escape(str(value))
@@ -103,10 +110,23 @@ def _cell(value: Any) -> str:
 def table_html(item: TableItem) -> str:
     frame: pl.DataFrame = item.frame
     head = "".join(f"<th>{html.escape(c)}</th>" for c in frame.columns)
-    body = "".join("<tr>" + "".join(f"<td>{_cell(v)}</td>" for v in row) + "</tr>" for row in frame.iter_rows())
+    text = [not (dtype.is_numeric() or dtype == pl.Boolean) for dtype in frame.dtypes]
+    body = "".join("<tr>" + "".join(f"<td class='t'>{_cell(v)}</td>" if is_text else f"<td>{_cell(v)}</td>"
+                                    for v, is_text in zip(row, text, strict=True)) + "</tr>"
+                   for row in frame.iter_rows())
     note = f"<p class='note'>{html.escape(item.note)}</p>" if item.note else ""
     return (f"<div class='tablebox' id='{item.name}'><h3>{html.escape(item.title)}</h3>"
             f"<table class='data'><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>{note}</div>")
+
+
+def text_html(item: TextItem) -> str:
+    """A text item: its heading and one list entry per sentence (with its data-* attributes)."""
+    entries = "".join(
+        "<li" + "".join(f" data-{html.escape(k)}='{html.escape(v, quote=True)}'" for k, v in line.attrs.items())
+        + f">{html.escape(line.text)}</li>" for line in item.lines)
+    note = f"<p class='note'>{html.escape(item.note)}</p>" if item.note else ""
+    return (f"<div class='findings' id='{item.name}-{'-'.join(item.datasets)}' data-name='{item.name}'>"
+            f"<h3>{html.escape(item.title)}</h3><ul>{entries}</ul>{note}</div>")
 
 
 def _header(prov: Provenance, title: str) -> str:
@@ -133,6 +153,8 @@ def render_page(sections: list[Section], prov: Provenance, *, title: str = "VPR 
                 label = item.name + (f" ({', '.join(item.datasets)})" if item.datasets else "")
                 blocks.append(f"<figure class='chart' id='{cid}' data-name='{html.escape(item.name)}'>"
                               f"<div class='vega'></div><figcaption>{html.escape(label)}</figcaption></figure>")
+            elif isinstance(item, TextItem):
+                blocks.append(text_html(item))
             else:
                 blocks.append(table_html(item))
         parts.append(f"<section id='{section.id}'><h2>{html.escape(section.title)}</h2>"

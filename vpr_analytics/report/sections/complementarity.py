@@ -12,7 +12,7 @@ from ..items import Entry
 
 SECTION = ("complementarity", "Complementarity",
            "C_BA = T / (T + F): the share of the queries the primary A gets wrong that the secondary B gets "
-           "right (SPEC 2). MAPE is the accuracy of an oracle choosing whichever of A, B is right.")
+           "right (docs/methods.md §2). MAPE is the accuracy of an oracle choosing whichever of A, B is right.")
 
 
 def _pairs(data: ReportData, ds: str) -> pl.DataFrame | None:
@@ -35,8 +35,10 @@ def heatmap(data: ReportData, datasets: list[str]):  # noqa: ANN201
 
 
 def bars_across_datasets(data: ReportData, datasets: list[str]):  # noqa: ANN201
+    """C_BA per primary grouped by dataset: only with two datasets or more (with one it would
+    repeat the heat map)."""
     frames = [p for p in (_pairs(data, ds) for ds in datasets) if p is not None]
-    if not frames:
+    if len(frames) < 2:
         return None
     frame = pl.concat([f.select("dataset", "primary", "secondary", "complementarity") for f in frames])
     return charts.grouped_bars(

@@ -15,7 +15,7 @@ from ..items import Entry
 
 SECTION = ("switchfuse", "SwitchFuse",
            "Each unit picks one technique per query with SwitchHit; the picks are fused by summing min-max "
-           "normalised similarities (SPEC 5). Compared with SwitchHit, MPF (best 3 of the training folds fused), "
+           "normalised similarities (docs/methods.md §5). Compared with SwitchHit, MPF (best 3 of the training folds fused), "
            "fusing all the units' techniques, and each technique alone.")
 ENSEMBLES = ("switchfuse", "mpf", "fuse_all", "switchhit_union")
 OUTCOMES_TABLE = "switchfuse_outcomes"  # per system and query, when the analysis stores it
@@ -62,7 +62,9 @@ def pr(data: ReportData, datasets: list[str]):  # noqa: ANN201
         outcomes = pl.concat([fused, alone])
         note = "the lake stores per-query scores of SwitchFuse and the techniques only; other systems: see the table"
     points = metrics.pr_curve_points(data.engine, outcomes)
-    return charts.pr_curves(points, f"SwitchFuse on {ds}: PR curves", note=note)
+    techniques = [s for s in summary["system"] if s not in ENSEMBLES and not s.startswith("switchhit_")]
+    return charts.pr_curves(points, f"SwitchFuse on {ds}: PR curves", note=note or "dashed: the techniques alone",
+                            dashed=techniques)
 
 
 def summary_table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFrame, str] | None:

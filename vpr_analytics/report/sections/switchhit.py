@@ -17,7 +17,7 @@ from ..marks import MAX_MARKS, query_blocks
 
 SECTION = ("switchhit", "SwitchHit",
            "SwitchHit answers with the primary unless its posterior P(M | z) is at most theta, then switches to "
-           "the most complementary untried technique (SPEC 4), with k-fold cross-validation.")
+           "the most complementary untried technique (docs/methods.md §4), with k-fold cross-validation.")
 MAX_RUNS = 3  # newest single-combination runs shown per dataset
 
 

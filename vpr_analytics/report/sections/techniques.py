@@ -1,4 +1,4 @@
-"""Techniques: the SPEC 1 metrics table and PR curves of every technique, per dataset."""
+"""Techniques: the metrics table (docs/methods.md §1) and PR curves of every technique, per dataset."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from .. import charts
 from ..data import ReportData
 from ..items import Entry
 
-SECTION = ("techniques", "Techniques", "Each technique alone: the SPEC 1 metrics and its precision-recall curve "
+SECTION = ("techniques", "Techniques", "Each technique alone: the metrics of docs/methods.md §1 and its precision-recall curve "
            "(score = top-1 similarity).")
 
 
@@ -39,5 +39,5 @@ def pr_curves(data: ReportData, datasets: list[str]):  # noqa: ANN201 - an altai
 
 ENTRIES = [
     Entry("pr-curves", "techniques", "PR curve of each technique", pr_curves),
-    Entry("metrics-table", "techniques", "SPEC 1 metrics per technique", metrics_table, kind="table"),
+    Entry("metrics-table", "techniques", "metrics per technique (docs/methods.md §1)", metrics_table, kind="table"),
 ]

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import polars as pl
 
-from ...analytics import metrics, voting
+from ...analytics import metrics, significance
 from .. import charts, radar
 from ..data import ReportData
 from ..items import Entry
 
 SECTION = ("voting", "Voting",
            "Techniques vote for references with their top-K ballots under plurality, Borda, Condorcet (Copeland "
-           "fallback), contingent vote and instant runoff (SPEC 6), plus weighted and adaptive variants.")
+           "fallback), contingent vote and instant runoff (docs/methods.md §6), plus weighted and adaptive variants.")
 MAX_RUNS = 2  # voter sets shown per dataset
 
 
@@ -43,7 +43,7 @@ def _runs(summary: pl.DataFrame) -> list[dict]:
 
 
 def correct_radar(data: ReportData, datasets: list[str]):  # noqa: ANN201
-    frames, tops = [], {}
+    frames, tops, lows = [], {}, {}
     for ds in datasets:
         summary = _summary(data, ds)
         if summary is None:
@@ -54,14 +54,17 @@ def correct_radar(data: ReportData, datasets: list[str]):  # noqa: ANN201
         frames.append(summary.select(pl.lit(ds).alias("dataset"), "scheme", "n_correct",
                                      pl.col("run").replace_strict(labels).alias("voters")))
         tops[ds] = float(summary["n_queries"].max())  # type: ignore[arg-type]
+        lows[ds] = radar.radial_floor(float(summary["n_correct"].min()), tops[ds])  # type: ignore[arg-type]
     if not frames:
         return None
     frame = pl.concat(frames)
     geometry = radar.radar_geometry(frame, panel="dataset", axis="scheme", series="voters", value="n_correct",
-                                    max_value=tops)
+                                    max_value=tops, min_value=lows)
+    centres = ", ".join(f"{ds} {int(low)}" for ds, low in lows.items())
     return radar.radar(geometry, title="Correct queries per voting scheme", panel_title="Dataset",
                        axis_title="Scheme", series_title="Voters", value_title="Correct queries", value_format="d",
-                       note="outer ring = all queries of the dataset; rings at 25 % steps")
+                       note=f"outer ring = all queries of the dataset; the centre is not 0 but {centres} "
+                            "correct queries, so close counts stand apart; rings labelled")
 
 
 def _runs_with_decisions(data: ReportData, ds: str) -> list[tuple[dict, pl.DataFrame]]:
@@ -78,15 +81,19 @@ def mcnemar_heatmap(data: ReportData, datasets: list[str]) -> list | None:
     for row, decisions in _runs_with_decisions(data, ds):
         if decisions["scheme"].n_unique() < 2:
             continue
-        pairs = voting.vote_significance(data.engine, decisions)
+        schemes = decisions["scheme"].unique(maintain_order=True).to_list()
+        long = decisions.select(pl.col("scheme").alias("system"), "query_id", "correct")
+        pairs = significance.mcnemar_pairs(data.engine, long, schemes, both_orders=True)
         out.append(charts.heatmap(
             pairs, row="first", col="second", value="z", diverging=True,
             title=f"McNemar Z between voting schemes on {ds}, {_label(row)}", row_title="First scheme",
             col_title="Second scheme", value_title="Z (first better > 0)",
             extra_tooltip=[("n_first_only", "quantitative", "only first right"),
                            ("n_second_only", "quantitative", "only second right"),
-                           ("p_value", "quantitative", "exact p")],
-            note="|Z| >= 1.96: significant at 95 %"))
+                           ("p_value", "quantitative", "exact p"), ("p_holm", "quantitative", "p_holm"),
+                           ("significant", "nominal", "significant (p_holm < 0.05)")],
+            note="each pair's two cells mirror each other; significance: exact p, Holm over the pairs "
+                 "(docs/methods.md §7), in the tooltip"))
     return out or None
 
 
@@ -108,8 +115,11 @@ def summary_table(data: ReportData, datasets: list[str]) -> list | None:
         return None
     out = []
     for row in _runs(summary):
-        frame = summary.filter(pl.col("run") == row["run"]).select(
-            "scheme", "n_queries", "n_correct", "accuracy", "auc_pr", "ep", "condorcet_winner_share")
+        frame = summary.filter(pl.col("run") == row["run"])
+        if frame["accuracy_low"].null_count():  # stored before the intervals were
+            frame = significance.with_wilson(frame.drop("accuracy_low", "accuracy_high"))
+        frame = frame.select("scheme", "n_queries", "n_correct", "accuracy", "accuracy_low", "accuracy_high",
+                             "auc_pr", "ep", "condorcet_winner_share")
         out.append((f"Voting on {ds}, {_label(row)}", frame, "voters: " + ", ".join(row["techniques"])))
     return out
 
