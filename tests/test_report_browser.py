@@ -2,9 +2,10 @@
 network cut off, driven over the DevTools protocol (a websocket).
 
 Asserts: no console error or uncaught exception, every chart element holds a non-empty SVG,
-no request left the page (every request the page made is its own file:// URL), and a
-tooltip appears when the mouse is over a mark. Keeps a screenshot of the top of the report
-in tests/artifacts/report-top.png and docs/report-top.png.
+no request left the page (every request the page made is its own file:// URL), the first
+section is Findings and its interval charts rendered, and a tooltip appears when the mouse is
+over a mark. Keeps a screenshot of the top of the report in tests/artifacts/report-top.png
+(the README's docs/report-top.png is made from a real lake by docs/screenshot.py).
 
 Needs Debian's `chromium` (CI installs it) and the `websocket-client` package; skips with
 the reason when either is absent.
@@ -13,8 +14,8 @@ the reason when either is absent.
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
-import os
 import shutil
 import subprocess
 import tempfile
@@ -31,7 +32,6 @@ from vpr_analytics.report.build import write_report
 
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = REPO / "tests" / "artifacts"
-DOCS_SHOT = REPO / "docs" / "report-top.png"
 CHROMIUM_FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -93,7 +93,13 @@ class DevTools:
 @pytest.fixture
 def browser() -> Iterator[DevTools]:
     """A fresh headless Chromium (own profile folder) and a DevTools session on its page."""
-    binary = chromium_binary()
+    with launch(chromium_binary()) as tools:
+        yield tools
+
+
+@contextlib.contextmanager
+def launch(binary: str) -> Iterator[DevTools]:
+    """Start headless Chromium with CHROMIUM_FLAGS and its own profile; a DevTools session on its page."""
     profile = Path(tempfile.mkdtemp(prefix="vpr-chromium-"))
     proc = subprocess.Popen([binary, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "about:blank"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -102,7 +108,7 @@ def browser() -> Iterator[DevTools]:
         deadline = time.monotonic() + 30
         while not (port_file.exists() and port_file.read_text().strip()) and time.monotonic() < deadline:
             if proc.poll() is not None:
-                pytest.fail(f"chromium exited with status {proc.returncode} before opening DevTools")
+                raise RuntimeError(f"chromium exited with status {proc.returncode} before opening DevTools")
             time.sleep(0.1)
         port = int(port_file.read_text().split()[0])
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as resp:
@@ -192,6 +198,18 @@ def test_real_report_renders_offline(browser: DevTools, real_lake, tmp_path: Pat
     assert empty == [], empty
     assert foreign_requests(browser, out) == []
 
+    # the report leads with its findings: first section, its sentences, its interval charts drawn
+    first = browser.evaluate("document.querySelector('main section').id")
+    assert first == "findings"
+    verdicts = browser.evaluate("Array.from(document.querySelectorAll('#findings li')).map(function (li) {"
+                                " return li.getAttribute('data-verdict'); })")
+    assert verdicts.count("reference") == 2 and len(verdicts) >= 6
+    intervals = [c for c in charts if c["name"] == "findings-intervals"]
+    assert len(intervals) == 2
+    for chart in intervals:  # a rule and a dot per system, in the findings section
+        assert chart["rendered"] == "yes" and chart["marks"] > 40
+        assert browser.evaluate(f"document.getElementById('{chart['id']}').closest('section').id") == "findings"
+
     # a tooltip appears over a heat-map cell
     where = browser.evaluate("""(function () {
       var fig = document.querySelector("figure[data-name='complementarity-heatmap']");
@@ -210,6 +228,3 @@ def test_real_report_renders_offline(browser: DevTools, real_lake, tmp_path: Pat
     assert shot[:8] == b"\x89PNG\r\n\x1a\n"
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     (ARTIFACTS / "report-top.png").write_bytes(shot)
-    if not DOCS_SHOT.exists() or os.environ.get("VPR_UPDATE_SCREENSHOT"):  # the README's picture
-        DOCS_SHOT.parent.mkdir(parents=True, exist_ok=True)
-        DOCS_SHOT.write_bytes(shot)

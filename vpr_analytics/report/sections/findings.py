@@ -74,7 +74,8 @@ def family_line(row: dict, reference: str) -> Line:
                 f"({_stats(row)}).")
     elif d == 0:
         verdict = "ties"
-        text = f"{name}: no system beats {reference}; the best, {who}, ties with it ({row['n_correct']} queries)."
+        text = (f"{name}: no system beats {reference}; the best, {who}, ties with it ({row['n_correct']} queries; "
+                f"{_stats(row)}).")
     else:
         verdict = "loses-significantly" if row["significant"] else "loses"
         text = (f"{name}: no system beats {reference}; the best, {who}, gets {-d} queries fewer "
