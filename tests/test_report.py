@@ -295,3 +295,61 @@ def test_pipeline_unavailable_dataset_says_where_and_how(tmp_path: Path, monkeyp
     assert "gardens" in message and str(data_dir) in message  # where it looked
     assert "network unreachable" in message and "Download it by hand from https://" in message  # how to get it
     assert not (tmp_path / "g.html").exists()
+
+
+def test_precision_axis_starts_at_the_lowest_precision_drawn() -> None:
+    points = pl.DataFrame({"system": ["a"] * 3, "recall": [0.0, 0.5, 1.0], "precision": [1.0, 0.9, 0.83],
+                           "threshold": [0.9, 0.5, 0.1]})
+    assert charts.precision_floor(points) == pytest.approx(0.80)  # 0.83 rounded down to 0.05
+    assert charts.precision_floor(points.with_columns(pl.lit(0.02).alias("precision"))) == 0.0
+    spec = check_spec(charts.pr_curves(points, "PR"))
+    assert spec["encoding"]["y"]["scale"]["domain"] == [pytest.approx(0.8), 1]
+    assert "precision axis from 0.80" in spec["title"]["subtitle"]
+    many = pl.concat([points.with_columns(pl.lit(f"s{i}").alias("system")) for i in range(15)])
+    spec = check_spec(charts.pr_curves(many, "PR", dashed=["s0", "s1"]))
+    assert spec["encoding"]["color"]["scale"]["scheme"] == "tableau20"  # 15 systems, 15 colours
+    assert "strokeDash" in spec["encoding"]
+
+
+def test_radar_centre_separates_close_counts() -> None:
+    # 98 and 102 of 111: span 13, step 5, a quarter span is below one step, so the centre is
+    # floor((98 - 5) / 5) * 5 = 90: radii (98 - 90) / 21 = 0.381 and (102 - 90) / 21 = 0.571
+    assert radar.radial_floor(98, 111) == 90
+    assert radar.radial_floor(505, 607) == 470  # span 102: a quarter 25.5 -> floor(479.5 / 10) * 10
+    assert radar.radial_floor(3, 111) == 0
+    frame = pl.DataFrame({"p": ["x"] * 3, "axis": ["a", "b", "c"], "s": ["m"] * 3, "v": [98.0, 102.0, 111.0]})
+    geo = radar.radar_geometry(frame, panel="p", axis="axis", series="s", value="v", max_value=111, min_value=90)
+    series = geo.filter(pl.col("kind") == "series").sort("order")
+    radii = [math.hypot(x, y) for x, y in zip(series["x"], series["y"], strict=True)][:3]
+    assert radii == pytest.approx([8 / 21, 12 / 21, 1.0])
+    labels = geo.filter(pl.col("kind") == "ringlabel")["value"].to_list()
+    assert labels == pytest.approx([90 + 21 * r for r in radar.RINGS])
+
+
+def test_bars_across_datasets_need_two_datasets(analysed: Lake) -> None:
+    from vpr_analytics.report.sections.complementarity import bars_across_datasets
+
+    with Engine(analysed.root) as engine:
+        assert bars_across_datasets(ReportData(engine, analysed, ["alpha"]), ["alpha"]) is None
+        assert bars_across_datasets(ReportData(engine, analysed, ["alpha", "beta"]), ["alpha", "beta"]) is not None
+
+
+def test_findings_lead_the_report(analysed: Lake) -> None:
+    from vpr_analytics.analytics.leaderboard import leaderboard
+    from vpr_analytics.report.items import TextItem
+
+    with Engine(analysed.root) as engine:
+        sections = build_sections(ReportData(engine, analysed, ["alpha"]))
+        board = leaderboard(engine, "alpha")
+    assert sections[0].id == "findings"
+    names = [i.name for i in sections[0].items]
+    assert names == ["findings-summary", "findings-intervals", "leaderboard-table"]
+    text = sections[0].items[0]
+    assert isinstance(text, TextItem)
+    assert text.lines[0].attrs == {"family": "technique", "system": board["reference"][0], "verdict": "reference"}
+    assert {line.attrs.get("family") for line in text.lines[1:-1]} == {"switchhit", "switchfuse", "fusion", "voting"}
+    spec = check_spec(sections[0].items[1].chart)  # type: ignore[union-attr]
+    rows = max(spec["datasets"].values(), key=len)  # the systems (the other data: the reference's rule)
+    assert len(rows) == board.height and sum(r["is_reference"] for r in rows) == 1
+    table = sections[0].items[2]
+    assert table.frame.height == board.height  # type: ignore[union-attr]

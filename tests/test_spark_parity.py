@@ -23,6 +23,7 @@ from vpr_analytics.analytics import (
     catalog,
     complementarity,
     fusion,
+    leaderboard,
     metrics,
     oracle,
     significance,
@@ -145,6 +146,13 @@ def analytics(engine, dataset: str, techniques: list[str], datasets: list[str]) 
     decisions = voting.vote_decisions(engine, dataset, techniques, ["all"], config)
     out["vote_decisions"] = decisions
     out["vote_summary"] = voting.vote_summary(engine, decisions, n_voters=len(techniques), top_k=3)
+    # each scheme once against the others, the best single technique and MPF; the leaderboard over
+    # the derived views (system_runs, system_outcomes)
+    out["vote_significance"] = voting.vote_significance(engine, decisions, dataset, techniques, config)
+    out["leaderboard"] = leaderboard.leaderboard(engine, dataset)
+    out["system_outcomes"] = engine.query(
+        "SELECT dataset, system, family, run_id, query_id, match_ref_id, score, correct, cost, n_techniques "
+        "FROM system_outcomes_latest WHERE dataset = $d ORDER BY family, system, run_id, query_id", {"d": dataset})
     return out
 
 
@@ -301,6 +309,7 @@ CLI_COMMANDS = [
     ["switchhit", "--dataset", "corridor", "--techniques", "netvlad,amosnet,cohog", "--decisions"],
     ["fuse", "--dataset", "spedtest", "--techniques", "hog,cohog,netvlad"],
     ["vote", "--dataset", "spedtest", "--techniques", "netvlad,amosnet,cohog,hog,calc", "--scheme", "all"],
+    ["leaderboard", "--dataset", "spedtest"],  # after the runs above: techniques, SwitchHit, fusion, voting
 ]
 
 
@@ -323,7 +332,7 @@ def _cli_csv(root, engine: str, args: list[str]) -> pl.DataFrame:
 @pytest.mark.slow
 @pytest.mark.parametrize("args", CLI_COMMANDS, ids=[
     "metrics", "sql", "complementarity", "bounds", "mcnemar", "oracle", "evidence", "switchhit",
-    "switchhit-decisions", "fuse", "vote"])
+    "switchhit-decisions", "fuse", "vote", "leaderboard"])
 def test_cli_same_output_spedtest(args, real_lake_copy, spark_session):
     a = _cli_csv(real_lake_copy, "duckdb", args)
     b = _cli_csv(real_lake_copy, "spark", args)

@@ -36,6 +36,7 @@ from .engine import SqlError, _to_polars
 from .errors import VprError
 from .lake import MANIFEST, Manifest
 from .schema import TableSchema, all_schemas
+from .views import derived_views
 
 log = logging.getLogger("vpr_analytics.sql")
 
@@ -174,11 +175,19 @@ class SparkEngine:
         return Manifest(raw.get("version", 0), raw.get("files", {}), raw.get("retired", {}), raw.get("committed_at", ""))
 
     def refresh(self) -> None:
-        """(Re)create one temp view per declared table over the lake's current snapshot."""
+        """(Re)create one temp view per declared table over the lake's current snapshot, then the
+        derived views of sql/views/ (transpiled as every statement is)."""
         manifest = self._manifest()
         for table in all_schemas().values():
             files = manifest.table_files(table.name) if manifest is not None else self._glob(table)
             self._table_frame(table, files).createOrReplaceTempView(table.name)
+        for name, text in derived_views():
+            spark_text = f"CREATE OR REPLACE TEMP VIEW `{name}` AS {to_spark(text)}"
+            try:
+                self.spark.sql(spark_text)
+            except Exception as exc:
+                first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                raise SqlError(f"creating view {name}", first, spark_text) from exc
 
     def _glob(self, table: TableSchema) -> list[str]:
         """Without a manifest (a writer's staging folder): the table's Parquet files on disk."""
@@ -257,7 +266,7 @@ class SparkEngine:
         return _to_polars(self._run("query", text, params))
 
     def close(self) -> None:
-        for name in [*all_schemas(), *self._registered]:
+        for name in [*(n for n, _ in derived_views()), *all_schemas(), *self._registered]:
             try:
                 self.spark.catalog.dropTempView(name)
             except Exception:  # a stopped session has nothing left to drop
@@ -319,6 +328,8 @@ class _SchemaOracle:
         for table in all_schemas().values():
             nulls = ", ".join(f'CAST(NULL AS {c.duckdb_type}) AS "{c.name}"' for c in table.columns)
             self.con.execute(f'CREATE VIEW "{table.name}" AS SELECT {nulls} FROM (SELECT 1) AS e WHERE false')
+        for name, text in derived_views():
+            self.con.execute(f'CREATE VIEW "{name}" AS {text}')
         self._registered: dict[str, pa.Table] = {}
 
     def register(self, name: str, schema: pa.Schema) -> None:

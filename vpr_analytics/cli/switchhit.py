@@ -31,7 +31,6 @@ from .common import (
     require_techniques,
 )
 
-
 EVIDENCE_COLUMNS = ["fold", "bin", "z_lower", "z_upper", "n_bin", "n_match_bin", "prior_match", "likelihood_match",
                     "likelihood_mismatch", "posterior_match", "bayes_factor"]
 COMBINATION_COLUMNS = ["rank", "techniques", "n_correct", "gain_queries", "z", "p_holm", "significant"]

@@ -20,7 +20,6 @@ from .common import (
     require_techniques,
 )
 
-
 PAIR_DEFAULT = ["first", "second", "n_first_only", "n_second_only", "z", "p_value", "p_holm", "significant"]
 SUMMARY_DEFAULT = ["scheme", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "auc_pr", "ep", "n_voters"]
 

@@ -232,7 +232,7 @@ def family_scale(families: list[str]) -> alt.Scale:
     return alt.Scale(domain=domain, range=colors)
 
 
-def accuracy_intervals(frame: pl.DataFrame, title: str, note: str | None = None) -> alt.LayerChart:
+def accuracy_intervals(frame: pl.DataFrame, title: str, note: str | None = None) -> Any:
     """Dot and whisker per system: accuracy with its 95 % interval, coloured by family, rows in
     the frame's order; the reference (column is_reference) drawn as a diamond with a dashed
     rule at its accuracy. Columns label, family, accuracy, accuracy_low, accuracy_high,
