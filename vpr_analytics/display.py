@@ -7,6 +7,7 @@ everything stored or exported (CSV, JSON, Parquet) keeps full precision.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 SIG_DIGITS = 4
 
@@ -20,3 +21,18 @@ def format_float(value: float, digits: int = SIG_DIGITS) -> str:
     if value == 0:
         return "0"
     return f"{value:.{digits}g}"
+
+
+def format_value(value: Any, *, missing: str = "null", separator: str = ";", max_chars: int | None = None) -> str:
+    """One table cell: floats to 4 significant digits, booleans as true/false, lists joined by
+    `separator`, None as `missing`, text cut to `max_chars` (with an ellipsis) when given."""
+    if value is None:
+        return missing
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return format_float(value)
+    if isinstance(value, list):
+        return separator.join(format_value(v, missing=missing, separator=separator) for v in value)
+    text = str(value)
+    return text if max_chars is None or len(text) <= max_chars else text[: max_chars - 1] + "…"

@@ -16,7 +16,7 @@ from typing import Any
 
 import polars as pl
 
-from ..display import format_float
+from ..display import format_value as display_value
 
 MAX_CELL = 40
 MIN_TEXT = 14
@@ -30,17 +30,9 @@ def terminal_width() -> int:
 
 
 def format_value(value: Any) -> str:
-    """One cell: floats to 4 significant digits, NaN, null, booleans and lists spelt out."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return format_float(value)
-    if isinstance(value, list):
-        return ";".join(format_value(v) for v in value)
-    text = str(value)
-    return text if len(text) <= MAX_CELL else text[: MAX_CELL - 1] + "…"
+    """One cell: floats to 4 significant digits, NaN, null, booleans and lists spelt out, text cut
+    to MAX_CELL characters."""
+    return display_value(value, max_chars=MAX_CELL)
 
 
 @dataclass

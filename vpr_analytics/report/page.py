@@ -14,7 +14,7 @@ from typing import Any
 
 import polars as pl
 
-from ..display import format_float
+from ..display import format_value
 from .items import ChartItem, Section, TableItem, TextItem
 from .render import json_for_script, to_vega, vega_runtime
 
@@ -98,13 +98,7 @@ class Provenance:
 def _cell(value: Any) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "&ndash;"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return format_float(value)
-    if isinstance(value, list):
-        return html.escape(", ".join(str(v) for v in value))
-    return html.escape(str(value))
+    return html.escape(format_value(value, separator=", "))
 
 
 def table_html(item: TableItem) -> str:

@@ -7,7 +7,7 @@ import json
 
 import polars as pl
 
-from ...analytics import fusion, metrics, switchhit_report
+from ...analytics import fusion, metrics, significance, switchhit_report
 from ...schema import all_schemas
 from .. import charts
 from ..data import ReportData
@@ -72,7 +72,9 @@ def summary_table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFr
     summary = _summary(data, ds)
     if summary is None:
         return None
-    frame = summary.select("system", "n_queries", "n_correct", "accuracy", "auc_pr", "pr0", "rp100", "ep", "f1_max")
+    frame = significance.with_wilson(summary.drop("accuracy_low", "accuracy_high", strict=False))
+    frame = frame.select("system", "n_queries", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "auc_pr",
+                         "pr0", "rp100", "ep", "f1_max")
     return f"SwitchFuse on {ds}: every system", frame, _settings(summary)
 
 
