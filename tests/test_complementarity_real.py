@@ -96,11 +96,17 @@ def test_bounds_over_both_datasets(engine):
 def test_mcnemar_against_raw(engine, dataset):
     correct, _ = raw(dataset)
     table = mcnemar_pairs(engine, technique_outcomes(engine, dataset))
-    assert table.height == 90
+    assert table.height == 45  # each pair once, the better first
+    p_values = []
     for r in table.iter_rows(named=True):
         i, j = TECHNIQUES.index(r["first"]), TECHNIQUES.index(r["second"])
         want = ref.mcnemar(correct[:, i], correct[:, j])
-        assert {k: r[k] for k in want} == pytest.approx(want)
+        same = ("n_first_only", "n_second_only", "z", "p_value", "z_significant")
+        assert {k: r[k] for k in same} == pytest.approx({k: want[k] for k in same})
+        assert r["n_first_only"] >= r["n_second_only"]
+        p_values.append(want["p_value"])
+    assert table["p_holm"].to_list() == pytest.approx(ref.holm(p_values))
+    assert table["significant"].to_list() == [p < 0.05 for p in ref.holm(p_values)]
 
 
 @pytest.mark.parametrize("dataset", ["spedtest", "corridor"])
@@ -118,11 +124,11 @@ def test_oracle_against_brute_force(engine, dataset, k):
 def test_cli_on_real_lake(real_lake):
     runner = CliRunner()
     for dataset in ("spedtest", "corridor"):
-        for args in (["complementarity"], ["mcnemar"]):
+        for args, n_rows in ((["complementarity"], 90), (["mcnemar"], 45)):
             res = runner.invoke(cli, ["--lake", str(real_lake.root), *args, "--dataset", dataset, "--format", "csv",
                                       "--no-save"])
             assert res.exit_code == 0, res.output
-            assert len(res.stdout.strip().splitlines()) == 91
+            assert len(res.stdout.strip().splitlines()) == 1 + n_rows
     res = runner.invoke(cli, ["--lake", str(real_lake.root), "complementarity", "bounds", "-d", "spedtest",
                               "-d", "corridor", "--format", "csv"])
     assert res.exit_code == 0 and len(res.stdout.strip().splitlines()) == 91

@@ -38,14 +38,17 @@ def test_thesis_combinations(real_lake, dataset, combo):
     assert res.exit_code == 0, res.output
     match = VERDICT.search(res.stderr)
     assert match, res.stderr
-    lines = [r.split(",") for r in res.stdout.strip().splitlines()[1:]]
+    head, *lines = [r.split(",") for r in res.stdout.strip().splitlines()]
+    col = {name: i for i, name in enumerate(head)}
     n_correct = {r[0]: int(r[1]) for r in lines}
     best = max(combo, key=lambda t: (n_correct[t], -combo.index(t)))
     gain = n_correct["switchhit"] - n_correct[best]
     assert match.group(2) == best and (match.group(1) == "beat") == (gain > 0)
     row = next(r for r in lines if r[0] == best)
-    assert float(match.group(3)) == pytest.approx(float(row[7]), abs=0.005)
-    assert int(row[5]) - int(row[6]) == gain
+    assert float(match.group(3)) == pytest.approx(float(row[col["z"]]), abs=0.005)
+    assert int(row[col["n_first_only"]]) - int(row[col["n_second_only"]]) == gain
+    # "significant" in the verdict exactly when p_holm over the members is below 0.05
+    assert ("difference is significant" in res.stderr) == (float(row[col["p_holm"]]) < 0.05)
 
 
 @pytest.mark.parametrize("variant", [{}, {"likelihood": "thesis"}, {"reference": "current"}, {"ranking": "dataset"},

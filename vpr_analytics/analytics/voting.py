@@ -31,6 +31,7 @@ DEFAULT_TOP_K = 10
 WINNER_COLUMNS = ["query_id", "winner_ref_id", "summed_confidence", "has_condorcet_winner"]
 DECISION_COLUMNS = ["query_id", "scheme", "winner_ref_id", "score", "correct"]
 BALLOTS_VIEW, CANDIDATES_VIEW, IRV_VIEW, WEIGHTS_VIEW = "vote_ballots", "vote_candidates", "vote_irv", "vote_weights"
+MPF = "mpf"  # the name of the MPF reference in vote_significance
 
 
 @dataclass(frozen=True)
@@ -245,8 +246,6 @@ def vote_significance(engine: Engine, decisions: pl.DataFrame, dataset: str | No
         references = [best, MPF]
     return comparison_family(engine, long, schemes, references)
 
-
-MPF = "mpf"
 
 
 def run_id(voters: Sequence[str], config: VoteConfig) -> str:
