@@ -95,6 +95,11 @@ def test_all_without_enough_queries_leaves_out_fold_schemes(make_lake):
     assert res.exit_code == 0, res.output
     assert [r["scheme"] for r in rows(res.stdout)] == list(THESIS_SCHEMES)
     assert "leaving out weighted_plurality" in res.stderr
+    # fewer queries than folds: no MPF to compare with, the best single technique only
+    res = run(lake, "-d", "tiny", "--significance", "--format", "csv")
+    assert res.exit_code == 0, res.output
+    seconds = {r["second"] for r in rows(res.stdout)}
+    assert "mpf" not in seconds and "a" in seconds and "no MPF" in res.stderr
 
 
 @pytest.mark.parametrize(("args", "message"), [

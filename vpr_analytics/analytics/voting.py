@@ -223,7 +223,8 @@ def vote_significance(engine: Engine, decisions: pl.DataFrame, dataset: str | No
     """McNemar (docs/methods.md §7) for every pair of schemes once (first = the better) and, given
     the dataset and voters, each scheme against the dataset's best single technique and against
     MPF over the voters (the `min(3, voters)` with the best training-fold accuracy fused, folds of
-    `config`); all rows are one Holm family. Columns PAIR_COLUMNS of `significance`."""
+    `config`; left out when there are fewer queries than folds); all rows are one Holm family.
+    Columns PAIR_COLUMNS of `significance`."""
     from .significance import comparison_family
 
     schemes = decisions["scheme"].unique(maintain_order=True).to_list()
@@ -238,12 +239,15 @@ def vote_significance(engine: Engine, decisions: pl.DataFrame, dataset: str | No
         tech = engine.query("SELECT technique AS system, query_id, correct FROM outcomes "
                             "WHERE dataset = $dataset AND technique = $technique",
                             {"dataset": dataset, "technique": best})
+        long = pl.concat([long, tech], how="vertical_relaxed")
+        references = [best]
         pool = list(voters) if voters else dataset_techniques(engine, dataset)
-        folds = query_folds(decisions["query_id"], config)
-        fused, _ = fusion.mpf(engine, dataset, pool, folds, size=min(3, len(pool)))
-        mpf = fused.select(pl.lit(MPF).alias("system"), "query_id", "correct")
-        long = pl.concat([long, tech, mpf], how="vertical_relaxed")
-        references = [best, MPF]
+        if decisions["query_id"].n_unique() >= config.folds:  # MPF needs its training folds
+            folds = query_folds(decisions["query_id"], config)
+            fused, _ = fusion.mpf(engine, dataset, pool, folds, size=min(3, len(pool)))
+            long = pl.concat([long, fused.select(pl.lit(MPF).alias("system"), "query_id", "correct")],
+                             how="vertical_relaxed")
+            references.append(MPF)
     return comparison_family(engine, long, schemes, references)
 
 

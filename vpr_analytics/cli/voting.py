@@ -84,8 +84,9 @@ def vote_command(ctx: Context, dataset: str, techniques: tuple[str, ...], scheme
         table = voting.vote_significance(ctx.engine, per_query, ds, voters, config)
         from ..analytics.leaderboard import best_technique
 
-        note(f"references: {best_technique(ctx.engine, ds)} (the best single technique of {ds}) and mpf (the "
-             f"{min(3, len(voters))} voters with the best training-fold accuracy fused, --folds {folds})")
+        mpf = (f" and mpf (the {min(3, len(voters))} voters with the best training-fold accuracy fused, --folds "
+               f"{folds})" if voting.MPF in table["second"].to_list() else " (no MPF: fewer queries than --folds)")
+        note(f"references: {best_technique(ctx.engine, ds)} (the best single technique of {ds}){mpf}")
         emit(table, fmt, title=f"Voting on {ds}: each pair once (first = the better), then each scheme against the "
                                "best single technique and MPF; significant = p_holm < 0.05", columns=PAIR_DEFAULT)
     else:

@@ -34,7 +34,8 @@ def board(data: ReportData, ds: str) -> pl.DataFrame | None:
 
 def describe(row: dict) -> str:
     """A system in words: 'plurality of 10 techniques', 'SwitchHit netvlad > amosnet > cohog', ..."""
-    system, family, n = row["system"], row["family"], row["n_techniques"]
+    system, family = row["system"], row["family"]
+    n = row["n_techniques"] if row["n_techniques"] is not None else "several"  # rows stored before it was
     if family == "voting":
         return f"{system} of {n} techniques"
     if system.startswith("switchhit:"):
