@@ -49,7 +49,10 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
     "oracle": LazyCommand((_M + "complementarity",),
                           "Best subsets of K techniques by oracle accuracy (a query counts if any member is right)."),
     "mcnemar": LazyCommand((_M + "significance",),
-                           "N_sf, N_fs, signed Z = (N_sf - N_fs) / sqrt(N_sf + N_fs), exact binomial p, |Z| >= 1.96."),
+                           "Every pair of techniques once (first = the better): N_sf, N_fs, Z, exact p, Holm's p_holm."),
+    "leaderboard": LazyCommand((_M + "leaderboard",), "Every system of the dataset (each technique, each stored run of "
+                               "SwitchHit, SwitchFuse, fusion and voting), sorted by accuracy, cost and name, against "
+                               "the best single technique."),
     "fuse": LazyCommand((_M + "fusion",),
                         "Fuse a fixed set of techniques for every query: normalise, sum, argmax (docs/methods.md §5)."),
     "switchfuse": LazyCommand((_M + "fusion",), "SwitchFuse: each unit picks a technique per query by SwitchHit; the "

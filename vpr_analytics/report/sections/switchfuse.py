@@ -7,7 +7,7 @@ import json
 
 import polars as pl
 
-from ...analytics import fusion, metrics, switchhit_report
+from ...analytics import fusion, metrics, significance, switchhit_report
 from ...schema import all_schemas
 from .. import charts
 from ..data import ReportData
@@ -62,7 +62,9 @@ def pr(data: ReportData, datasets: list[str]):  # noqa: ANN201
         outcomes = pl.concat([fused, alone])
         note = "the lake stores per-query scores of SwitchFuse and the techniques only; other systems: see the table"
     points = metrics.pr_curve_points(data.engine, outcomes)
-    return charts.pr_curves(points, f"SwitchFuse on {ds}: PR curves", note=note)
+    techniques = [s for s in summary["system"] if s not in ENSEMBLES and not s.startswith("switchhit_")]
+    return charts.pr_curves(points, f"SwitchFuse on {ds}: PR curves", note=note or "dashed: the techniques alone",
+                            dashed=techniques)
 
 
 def summary_table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFrame, str] | None:
@@ -70,7 +72,9 @@ def summary_table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFr
     summary = _summary(data, ds)
     if summary is None:
         return None
-    frame = summary.select("system", "n_queries", "n_correct", "accuracy", "auc_pr", "pr0", "rp100", "ep", "f1_max")
+    frame = significance.with_wilson(summary.drop("accuracy_low", "accuracy_high", strict=False))
+    frame = frame.select("system", "n_queries", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "auc_pr",
+                         "pr0", "rp100", "ep", "f1_max")
     return f"SwitchFuse on {ds}: every system", frame, _settings(summary)
 
 

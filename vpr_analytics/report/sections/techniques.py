@@ -9,8 +9,8 @@ from .. import charts
 from ..data import ReportData
 from ..items import Entry
 
-SECTION = ("techniques", "Techniques", "Each technique alone: its metrics and its precision-recall curve (score = top-1 "
-           "similarity), as docs/methods.md §1 defines them.")
+SECTION = ("techniques", "Techniques", "Each technique alone: the metrics of docs/methods.md §1 and its precision-recall curve "
+           "(score = top-1 similarity).")
 
 
 def metrics_table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFrame] | None:
