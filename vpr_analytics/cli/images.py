@@ -15,6 +15,7 @@ from ..extractors import DEFAULT_TECHNIQUES
 from ..ingest.top_k import check_top_k
 from ..limits import DEFAULT_MAX_BYTES, MAX_PIXELS, parse_bytes
 from .common import Context, emit, format_option, max_ratio_option, note, pass_ctx
+from .gt_options import positions_options
 from .ingest import replace_option, top_k_option
 
 DEFAULT_DATA_DIR = "data/raw"
@@ -73,6 +74,7 @@ def parse_params(items: tuple[str, ...], weights: Path | None) -> dict[str, dict
 @replace_option
 @max_pixels_option
 @max_ratio_option
+@positions_options
 @registry_option
 @quiet_option
 @format_option
@@ -80,7 +82,8 @@ def parse_params(items: tuple[str, ...], weights: Path | None) -> dict[str, dict
 def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tuple[str, ...], techniques: str | None,
                    params: tuple[str, ...], weights: Path | None, prefix: str, into: str | None, workers: int | None,
                    no_cache: bool, replace_dataset: bool, top_k: int | None, replace_names: bool, max_pixels: int,
-                   max_ratio: float, registry_files: tuple[Path, ...], quiet: bool, fmt: str) -> None:
+                   max_ratio: float, query_positions: Path | None, ref_positions: Path | None, radius: float | None,
+                   registry_files: tuple[Path, ...], quiet: bool, fmt: str) -> None:
     """Describe a registered dataset's images with each technique and ingest the similarity matrices."""
     from ..ingest.images import ingest_images
 
@@ -92,6 +95,7 @@ def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tu
         overrides=parse_params(params, weights), prefix=prefix, dataset=into, workers=workers,
         progress=not quiet, use_cache=not no_cache, replace_dataset=replace_dataset, wait=not ctx.no_wait,
         top_k=top_k, replace_names=replace_names, max_pixels=max_pixels, max_ratio=max_ratio,
+        query_positions=query_positions, ref_positions=ref_positions, radius=radius,
     )
     for text in report.notes:
         note(text)
@@ -153,7 +157,7 @@ def registry_command(registry_files: tuple[Path, ...], fmt: str) -> None:
         "gt": [e.gt_rule + (f" +-{e.gt_n}" if e.gt_n is not None else f" {e.gt_file}") for e in entries],
         "downloadable": [any(s.kind == "archive" for s in e.sources) for e in entries],
         "origin": [e.origin for e in entries],
-    }).sort("dataset"), fmt)
+    }).sort("dataset"), fmt, columns=["dataset", "title", "queries", "refs", "gt", "downloadable"])
 
 
 def register(group: click.Group) -> None:

@@ -33,12 +33,12 @@ class LazyCommand:
 
 # a new command: one line here (its module's `register` adds it)
 LAZY_COMMANDS: dict[str, LazyCommand] = {
-    "ingest": LazyCommand((_M + "ingest", _M + "images"),
+    "ingest": LazyCommand((_M + "ingest", _M + "images", _M + "ingest_formats"),
                           "Turn precomputed results, descriptors, images or the embedded sample into lake tables."),
     "fetch": LazyCommand((_M + "images",), "Download a registered dataset (resumable, checksum-verified) and unpack it safely."),
     "registry": LazyCommand((_M + "images",), "List the datasets `vpr ingest images` and `vpr fetch` know."),
     "sql": LazyCommand((_M + "query",), "Run ad hoc SQL against views named after the lake's tables (scores, outcomes, ...)."),
-    "datasets": LazyCommand((_M + "query",), "List the datasets in the lake with their sizes and techniques."),
+    "datasets": LazyCommand((_M + "query",), "List the datasets in the lake with their sizes, GT protocol and techniques."),
     "metrics": LazyCommand((_M + "metrics",),
                            "Accuracy, R@5/10/20, AUC-PR, PR0, RP100, EP, F1max and mAP, one row per technique."),
     "pr-curve": LazyCommand((_M + "metrics",),
@@ -49,7 +49,10 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
     "oracle": LazyCommand((_M + "complementarity",),
                           "Best subsets of K techniques by oracle accuracy (a query counts if any member is right)."),
     "mcnemar": LazyCommand((_M + "significance",),
-                           "N_sf, N_fs, signed Z = (N_sf - N_fs) / sqrt(N_sf + N_fs), exact binomial p, |Z| >= 1.96."),
+                           "Every pair of techniques once (first = the better): N_sf, N_fs, Z, exact p, Holm's p_holm."),
+    "leaderboard": LazyCommand((_M + "leaderboard",), "Every system of the dataset (each technique, each stored run of "
+                               "SwitchHit, SwitchFuse, fusion and voting), sorted by accuracy, cost and name, against "
+                               "the best single technique."),
     "fuse": LazyCommand((_M + "fusion",),
                         "Fuse a fixed set of techniques for every query: normalise, sum, argmax (docs/methods.md §5)."),
     "switchfuse": LazyCommand((_M + "fusion",), "SwitchFuse: each unit picks a technique per query by SwitchHit; the "

@@ -7,10 +7,12 @@
    only when it came from the same source and has every technique asked for; if not, the
    pipeline stops and says what the lake holds (--reingest replaces it);
 2. every analysis, each by its own `vpr` command run in this process (so each writes its
-   result tables exactly as when run by hand): metrics, complementarity, mcnemar, oracle
+   result tables exactly as when run by hand): metrics, the protocol sweeps the dataset
+   supports (tolerance when frame-aligned, radius with positions), complementarity, mcnemar, oracle
    subsets, SwitchHit on a default combination, SwitchFuse (when the units' techniques
-   exist), voting with every scheme;
-3. the report.
+   exist), the fusion of every technique, voting with every scheme;
+3. the report, which opens with the findings: every stored system against the best single
+   technique (`vpr leaderboard`).
 A step whose command is not installed, or whose inputs the dataset cannot give (e.g. one
 technique only), is skipped with a note; any other failure stops the pipeline.
 """
@@ -185,7 +187,7 @@ def default_combination(lake_root: Path, dataset: str, techniques: list[str]) ->
 def analysis_steps(lake_root: Path, dataset: str, techniques: list[str], switchhit: list[str] | None) -> list[Step]:
     """Every analysis of the dataset, as `vpr` commands (see the module docstring)."""
     only = [a for t in techniques for a in ("--technique", t)]
-    steps = [Step("metrics", ["metrics", "--dataset", dataset, *only])]
+    steps = [Step("metrics", ["metrics", "--dataset", dataset, *only]), *sweep_steps(lake_root, dataset)]
     if len(techniques) < 2:
         note(f"dataset {dataset} has one technique ({', '.join(techniques)}): only its metrics are computed")
         return steps
@@ -198,9 +200,22 @@ def analysis_steps(lake_root: Path, dataset: str, techniques: list[str], switchh
     combo = switchhit or default_combination(lake_root, dataset, techniques)
     steps.append(Step(f"switchhit {','.join(combo)}", ["switchhit", "--dataset", dataset, "--techniques", ",".join(combo)]))
     steps.append(Step("switchfuse", ["switchfuse", "--dataset", dataset], optional=True))
+    steps.append(Step("fuse", ["fuse", "--dataset", dataset, "--techniques", ",".join(techniques)], optional=True))
     steps.append(Step("vote", ["vote", "--dataset", dataset, "--techniques", ",".join(techniques), "--scheme", "all"],
                       optional=True))
     return steps
+
+
+def sweep_steps(lake_root: Path, dataset: str) -> list[Step]:
+    """The protocol sweeps the dataset supports (tolerance when frame-aligned, radius with positions)."""
+    from ..analytics.protocol import DEFAULT_VALUES, sweep_support
+
+    with Engine(lake_root) as engine:
+        support = sweep_support(engine, dataset)
+    return [Step(f"sweep {protocol}", ["metrics", "--dataset", dataset, "--sweep",
+                                       f"{protocol}=" + ",".join(f"{v:g}" for v in DEFAULT_VALUES[protocol])],
+                 optional=True)
+            for protocol, why in support.items() if why is None]
 
 
 def run_steps(lake_root: Path, steps: list[Step], echo: Callable[[str], None]) -> list[str]:

@@ -16,12 +16,14 @@ import pyarrow as pa
 from ..errors import VprError
 from .csv_tables import check_ids, first_duplicate, gt_pairs_csv, pivot_long, score_matrix_csv
 from .ground_truth import GroundTruth
-from .mat_files import read_mat
+from .layout import LAYOUTS, gt_to_query_rows
+from .matlab import load_mat
 from .safe_pickle import load_npy, load_npz
 
-MATRIX_SUFFIXES = (".npy", ".npz", ".csv", ".parquet")
-DESCRIPTOR_SUFFIXES = (".npy", ".npz", ".mat")
-GT_LAYOUTS = ("auto", "qr", "rq")
+MATRIX_SUFFIXES = (".npy", ".npz", ".csv", ".parquet", ".mat")
+ARRAY_SUFFIXES = (".npy", ".npz", ".mat")  # files of named arrays, read by `_array`
+DESCRIPTOR_SUFFIXES = ARRAY_SUFFIXES
+GT_LAYOUTS = LAYOUTS  # stated, never guessed (docs/methods.md §11); `auto` is refused
 
 
 def _existing(path: Path | str, kinds: tuple[str, ...], what: str) -> tuple[Path, str]:
@@ -76,15 +78,14 @@ def _numeric_2d(a: np.ndarray, source: Path | str, what: str) -> np.ndarray:
 # --- similarity matrices ------------------------------------------------------------------
 
 def read_matrix(path: Path | str, key: str | None = None, *, max_ratio: float | None = None) -> np.ndarray:
-    """A Q x R score matrix from .npy, .npz (`key` or the single array), .csv or .parquet.
+    """A score matrix, as stored, from .npy, .npz or MATLAB .mat (`key` or the single array), .csv or .parquet.
 
-    `max_ratio`: a compressed .npz member may inflate to at most this many times its size.
+    `max_ratio`: a compressed .npz member or .mat variable may inflate to at most this
+    many times its size (ingest/npz.py, ingest/matlab.py).
     """
     path, suffix = _existing(path, MATRIX_SUFFIXES, "score matrix")
-    if suffix == ".npy":
-        a = load_npy(path)
-    elif suffix == ".npz":
-        a = pick_key(load_npz(path, max_ratio=max_ratio), key, path)
+    if suffix in ARRAY_SUFFIXES:
+        a = _array(path, suffix, key, max_ratio)
     elif suffix == ".csv":
         a = score_matrix_csv(path)
     else:
@@ -170,28 +171,34 @@ def _integer(x: object) -> int:
     return int(v)
 
 
-def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: str = "auto",
+def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: str | None = None,
                       key: str | None = None, notes: list[str] | None = None,
-                      max_ratio: float | None = None) -> GroundTruth:
-    """GT for a Q x R matrix from a VPR-Bench .npy, a boolean matrix (.npy/.npz) or a pairs CSV.
+                      scores_layout: str = "qr", max_ratio: float | None = None) -> GroundTruth:
+    """GT for a Q x R matrix from a VPR-Bench .npy, a boolean matrix (.npy/.npz/.mat) or a pairs CSV.
 
-    `layout` says how a boolean matrix is laid out: `qr` (queries x refs), `rq` (refs x
-    queries, the GThard/GTsoft layout of the popular VPR tutorial), or `auto`: R x Q with
-    Q != R is transposed, a square matrix is taken as `qr` (with a note).
+    `layout` states how a boolean matrix is laid out: `qr` (queries x refs) or `rq` (refs x
+    queries). None: `rq` for a VPR_Tutorial file (GThard / GTsoft, R x Q by that format),
+    else `scores_layout`, the layout the score matrix was stated in. A matrix that fits
+    only transposed is refused (docs/methods.md §11).
     """
-    if layout not in GT_LAYOUTS:
-        raise VprError(f"--gt-layout must be one of {', '.join(GT_LAYOUTS)}, got {layout!r}")
-    path, suffix = _existing(path, (".npy", ".npz", ".csv"), "ground truth")
+    path, suffix = _existing(path, (".npy", ".npz", ".csv", ".mat"), "ground truth")
     if suffix == ".csv":
         return _pairs_csv(path, n_queries, n_refs)
-    a = load_npy(path) if suffix == ".npy" else pick_key(load_npz(path, max_ratio=max_ratio), key, path,
-                                                         prefer=("GThard", "gt"))
+    tutorial = False
+    if suffix == ".npy":
+        a = load_npy(path)
+    else:
+        from .tutorial import pick_gt_array
+
+        a, tutorial = pick_gt_array(path, suffix, key, max_ratio=max_ratio)
     if a.dtype.hasobject:
         return vprbench_ground_truth(a, n_refs, str(path))
-    return _boolean_gt(a, path, n_queries, n_refs, layout, notes if notes is not None else [])
+    stated = layout if layout is not None else ("rq" if tutorial else scores_layout)
+    return _boolean_gt(a, path, n_queries, n_refs, stated, notes if notes is not None else [], scores_layout)
 
 
-def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: str, notes: list[str]) -> GroundTruth:
+def boolean_matrix(a: np.ndarray, path: Path | str) -> np.ndarray:
+    """`a` as a 2-D boolean GT matrix (0/1 or True/False values), else a VprError."""
     if a.ndim != 2:
         raise VprError(f"{path}: a ground-truth matrix must be 2-D, got shape {a.shape}")
     if a.dtype != np.bool_:
@@ -201,19 +208,12 @@ def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: 
         if not np.isin(a, (0, 1)).all():
             raise VprError(f"{path}: a ground-truth matrix must hold only 0/1 or True/False values")
         a = a.astype(bool)
-    want, flipped = (n_queries, n_refs), (n_refs, n_queries)
-    if layout == "auto":
-        if a.shape == want and want == flipped:
-            notes.append(f"{path}: square {a.shape[0]} x {a.shape[1]} GT matrix read as queries x refs "
-                         "(pass --gt-layout rq if it is refs x queries)")
-        elif a.shape == flipped and want != flipped:
-            notes.append(f"{path}: GT matrix is {a.shape[0]} x {a.shape[1]} = refs x queries; transposed")
-            a = a.T
-    elif layout == "rq":
-        a = a.T
-    if a.shape != want:
-        raise VprError(f"{path}: GT matrix is {a.shape[0]} x {a.shape[1]} (as {layout}) but the scores are "
-                       f"{n_queries} queries x {n_refs} refs")
+    return a
+
+
+def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: str, notes: list[str],
+                scores_layout: str | None = None) -> GroundTruth:
+    a = gt_to_query_rows(boolean_matrix(a, path), layout, n_queries, n_refs, path, scores_layout)
     return GroundTruth.from_matrix(a, kind="boolean_matrix", source=str(path))
 
 
@@ -238,12 +238,20 @@ def _pairs_csv(path: Path, n_queries: int, n_refs: int) -> GroundTruth:
 def read_descriptors(path: Path | str, key: str | None = None, *, max_ratio: float | None = None) -> np.ndarray:
     """An N x D descriptor matrix (one row per image) from .npy, .npz or MATLAB .mat."""
     path, suffix = _existing(path, DESCRIPTOR_SUFFIXES, "descriptor")
-    if suffix == ".npy":
-        a = load_npy(path)
-    elif suffix == ".npz":
-        a = pick_key(load_npz(path, max_ratio=max_ratio), key, path)
-    else:
-        a = read_mat(path, key, pick_key, max_ratio)
-    a = _numeric_2d(a, path, "descriptor matrix")
+    a = _numeric_2d(_array(path, suffix, key, max_ratio), path, "descriptor matrix")
     finite_or_error(a, path, "descriptors")
     return a
+
+
+def named_arrays(path: Path, suffix: str, max_ratio: float | None = None) -> Mapping[str, np.ndarray]:
+    """The arrays of an .npz or .mat file by name, each read (within the bounds) when looked up."""
+    if suffix == ".npz":
+        return load_npz(path, max_ratio=max_ratio)
+    return load_mat(path, max_ratio=max_ratio)
+
+
+def _array(path: Path, suffix: str, key: str | None, max_ratio: float | None) -> np.ndarray:
+    """The array of a .npy, or the one `key` names (else the single one) of an .npz / .mat."""
+    if suffix == ".npy":
+        return load_npy(path)
+    return pick_key(named_arrays(path, suffix, max_ratio), key, path)

@@ -35,8 +35,10 @@ def heatmap(data: ReportData, datasets: list[str]):  # noqa: ANN201
 
 
 def bars_across_datasets(data: ReportData, datasets: list[str]):  # noqa: ANN201
+    """C_BA per primary grouped by dataset: only with two datasets or more (with one it would
+    repeat the heat map)."""
     frames = [p for p in (_pairs(data, ds) for ds in datasets) if p is not None]
-    if not frames:
+    if len(frames) < 2:
         return None
     frame = pl.concat([f.select("dataset", "primary", "secondary", "complementarity") for f in frames])
     return charts.grouped_bars(
