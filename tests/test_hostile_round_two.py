@@ -27,6 +27,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fuzz_helpers import assert_main_failed_cleanly, listing, npy_bytes, npy_with_header, run_measured
+from mat_files import (
+    HEADER_V5,
+    deflated,
+    element,
+    logical_matrix,
+    matrix,
+    save_v73,
+    struct_chunks,
+    struct_of,
+    zeros_matrix_chunks,
+)
 from test_hostile_input import SIM, Workspace, vprbench_gt, vprbench_precomputed
 from test_lake import snapshot
 
@@ -287,6 +298,9 @@ VALID = {
     "ingest descriptors (.mat)": lambda ws: ["ingest", "descriptors", "-d", "tiny", "-t", "t", "--queries",
                                              ws.write("q.mat", _valid_mat()), "--refs", ws.write("r.npy", npy_bytes(SIM)),
                                              "--gt-tolerance", "0"],
+    "ingest matrix --gt (.mat)": lambda ws: ["ingest", "matrix", ws.write("ok.npy", npy_bytes(SIM)), "-d", "tiny",
+                                             "-t", "t", "--gt", _valid_gt_mat(ws)],
+    "ingest tutorial (.mat)": lambda ws: ["ingest", "tutorial", _tutorial_folder(ws), "-d", "tiny"],
     "ingest vprbench": lambda ws: ["ingest", "vprbench", vprbench_tree(ws.inputs / "tree"), "-d", "ds"],
     "fetch": lambda ws: ["fetch", "fz", "--dest", ws.dest, "-q", "--registry", fetch_registry(ws, _valid_zip(), ".zip")],
     "ingest images": lambda ws: ["ingest", "images", "-d", "gardens", "--data-dir", gardens(ws), "-t", "sad", "-q"],
@@ -307,11 +321,8 @@ def _valid_zip() -> bytes:
     return buf.getvalue()
 
 
-def _mat_element(kind: int, data: bytes) -> bytes:
-    return struct.pack("<II", kind, len(data)) + data + b"\0" * (-len(data) % 8)
-
-
-MAT_HEADER = b"MATLAB 5.0 MAT-file, hostile".ljust(116, b" ") + b"\0" * 8 + struct.pack("<H", 0x0100) + b"IM"
+_mat_element = element
+MAT_HEADER = HEADER_V5
 
 
 def mat_cell_bomb(rows: int, cols: int) -> bytes:
@@ -341,6 +352,31 @@ def _valid_mat() -> bytes:
     buf = io.BytesIO()
     scipy.io.savemat(buf, {"d": SIM}, do_compression=True)
     return buf.getvalue()
+
+
+GT_QR = SIM > 0.5  # a GT for SIM's 3 queries x 4 refs
+
+
+def _valid_gt_mat(ws: Workspace) -> Path:
+    import scipy.io
+
+    path = ws.inputs / "gt_ok.mat"
+    scipy.io.savemat(path, {"GT": {"GThard": GT_QR.T}}, do_compression=True)  # VPR_Tutorial's R x Q
+    return path
+
+
+def _tutorial_folder(ws: Workspace, gt: bytes | None = None) -> Path:
+    """A VPR_Tutorial folder: gt.mat (the valid GT, or `gt`) and S_t.npy, S as refs x queries."""
+    import scipy.io
+
+    folder = ws.inputs / "tutorial"
+    folder.mkdir(exist_ok=True)
+    if gt is None:
+        scipy.io.savemat(folder / "gt.mat", {"GT": {"GThard": GT_QR.T, "GTsoft": GT_QR.T}}, do_compression=True)
+    else:
+        (folder / "gt.mat").write_bytes(gt)
+    np.save(folder / "S_t.npy", SIM.T)
+    return folder
 
 
 def matrix_args(path: Path, *extra: str) -> list:
@@ -447,6 +483,59 @@ def test_2_variant_mat_compressed_variable_beyond_the_ratio(ws, baselines):
     assert error.startswith(f"Error: {path}: variable 1 inflates to more than ")
     assert error.endswith("above --max-ratio 1000 (a decompression bomb?)")
     bounded(peak, baselines, "ingest descriptors (.mat)")
+
+
+def gt_args(ws: Workspace, gt: Path) -> list:
+    return ["ingest", "matrix", ws.write("s.npy", npy_bytes(SIM)), "-d", "d", "-t", "t", "--gt", gt]
+
+
+def test_2_variant_struct_gt_beside_a_declared_cell_array_reads_only_its_field(ws, baselines):
+    # GT.names declares a 30000 x 30000 cell array: scipy allocates 7 GB when it loads the struct;
+    # the field asked for (GThard, found by name) is loaded alone, so the ingest succeeds at a normal peak
+    gt = ws.write("gt.mat", MAT_HEADER + struct_of(b"GT", {"GThard": logical_matrix(GT_QR.T),
+                                                           "names": matrix(1, (30000, 30000), b"")}))
+    proc, peak = run_measured(["--lake", ws.lake, *gt_args(ws, gt)], cwd=ws.root)
+    assert proc.returncode == 0, proc.stderr
+    REPORT.append({"attack": "2 extra: struct GT whose sibling field declares a 30000 x 30000 cell array (accepted)",
+                   "error": "", "peak_mb": round(peak, 1)})
+    bounded(peak, baselines, "ingest matrix --gt (.mat)")
+
+
+def test_2_variant_struct_gt_with_a_compressed_bomb_field(ws, baselines):
+    # VPR_Tutorial's layout (struct GT) whose compressed variable also holds 320 MB of zeros: refused
+    # while the folder's files are listed, before any score matrix is read
+    chunks = struct_chunks(b"GT", {"GThard": [logical_matrix(GT_QR.T)], "pad": zeros_matrix_chunks(20000, 2000)})
+    folder = _tutorial_folder(ws, MAT_HEADER + deflated(chunks))
+    error, peak = attack(ws, "2 variant: struct GT with a 320 MB compressed field (ingest tutorial)",
+                         ["ingest", "tutorial", folder, "-d", "d"])
+    assert error.startswith(f"Error: {folder / 'gt.mat'}: variable 1 inflates to more than ")
+    assert error.endswith("above --max-ratio 1000 (a decompression bomb?)")
+    bounded(peak, baselines, "ingest tutorial (.mat)")
+
+
+def test_2_variant_sparse_gt_that_is_10_gb_once_dense(ws, baselines):
+    import scipy.io
+    import scipy.sparse
+
+    gt = ws.inputs / "gt.mat"
+    scipy.io.savemat(gt, {"GThard": scipy.sparse.csc_matrix((100000, 100000), dtype=bool)}, do_compression=True)
+    error, peak = attack(ws, "2 variant: sparse 100000 x 100000 GT (10 GB once dense)", gt_args(ws, gt))
+    assert error.startswith(f"Error: {gt}: sparse variable GThard is 100000 x 100000: 10000000000 bytes (9.3 GiB) "
+                            "once dense, from ")
+    assert error.endswith("above --max-ratio 1000")
+    bounded(peak, baselines, "ingest matrix --gt (.mat)")
+
+
+def test_2_variant_v73_dataset_declaring_10_gb_it_never_stored(ws, baselines):
+    import h5py
+
+    gt = save_v73(ws.inputs / "gt.mat", {})
+    with h5py.File(gt, "a") as fh:
+        fh.create_dataset("GThard", shape=(100000, 100000), dtype="u1").attrs["MATLAB_class"] = np.bytes_("logical")
+    error, peak = attack(ws, "2 variant: v7.3 GT dataset of 100000 x 100000 never written", gt_args(ws, gt))
+    assert error == (f"Error: {gt}: variable GThard is 100000 x 100000: 10000000000 bytes (9.3 GiB) from 0 stored "
+                     "bytes, above --max-ratio 1000 (a decompression bomb?)")
+    bounded(peak, baselines, "ingest matrix --gt (.mat)")
 
 
 # --- 3. long-format CSV guessed as a wide matrix -----------------------------------------------------
