@@ -20,7 +20,6 @@ within `--max-ratio` of the bytes HDF5 stores for it, and transposed back to MAT
 
 from __future__ import annotations
 
-import io
 import struct
 import zlib
 from collections.abc import Iterator, Mapping
@@ -71,16 +70,21 @@ class _Stream:
         self.fh, self.left, self.what, self.nbytes, self.max_ratio = fh, nbytes, what, nbytes, max_ratio
         self.inflater = zlib.decompressobj() if compressed else None
         self.limit = int(max_ratio * max(nbytes, 1))
-        self.pos = 0  # bytes handed out (inflated bytes for a compressed element)
-        self.buffer = b""
+        self.produced = 0  # bytes inflated so far
+        self.pos = 0  # bytes handed out or skipped
+        self.buffer = b""  # produced, not yet handed out
 
-    def _more(self) -> bytes:
-        """The next bytes of the element (empty at its end)."""
+    def _next(self) -> bytes:
+        """The next bytes of the element (empty at its end), inflated ones counted against the limit."""
+        if self.buffer:
+            data, self.buffer = self.buffer, b""
+            return data
         if self.inflater is None:
-            chunk = self.fh.read(min(self.left, STEP)) if self.left > 0 else b""
-            self.left -= len(chunk)
-            return chunk
-        while True:
+            data = self.fh.read(min(self.left, STEP)) if self.left > 0 else b""
+            self.left -= len(data)
+            return data
+        data = b""
+        while not data:
             if self.inflater.unconsumed_tail:
                 data = self.inflater.decompress(self.inflater.unconsumed_tail, STEP)
             elif self.left > 0 and not self.inflater.eof:
@@ -91,46 +95,49 @@ class _Stream:
                 data = self.inflater.decompress(chunk, STEP)
             else:
                 return b""
-            if data:
-                return data
+        self.produced += len(data)
+        if self.produced > self.limit:
+            raise VprError(f"{self.what} inflates to more than {shown_bytes(self.limit)} from {self.nbytes} "
+                           f"compressed bytes, above --max-ratio {self.max_ratio:g} (a decompression bomb?)")
+        return data
 
-    def _fill(self, n: int) -> None:
-        while len(self.buffer) < n:
-            data = self._more()
+    def _take(self, n: int, into: memoryview | None = None) -> int:
+        """Pass over up to `n` bytes, copying them `into` a buffer when given; how many there were."""
+        done = 0
+        while done < n:
+            data = self._next()
             if not data:
-                return
-            if self.inflater is not None and self.pos + len(self.buffer) + len(data) > self.limit:
-                raise VprError(f"{self.what} inflates to more than {shown_bytes(self.limit)} from {self.nbytes} "
-                               f"compressed bytes, above --max-ratio {self.max_ratio:g} (a decompression bomb?)")
-            self.buffer += data
+                break
+            if len(data) > n - done:
+                data, self.buffer = data[:n - done], data[n - done:]
+            if into is not None:
+                into[done:done + len(data)] = data
+            done += len(data)
+        self.pos += done
+        return done
 
     def read(self, n: int) -> bytes:
         """Exactly `n` bytes, else Corrupt (the element ends early)."""
-        self._fill(n)
-        if len(self.buffer) < n:
-            raise Corrupt(f"ends after {self.pos + len(self.buffer)} bytes, inside a header")
-        out, self.buffer = self.buffer[:n], self.buffer[n:]
-        self.pos += n
-        return out
+        out = bytearray(n)
+        self.readinto(memoryview(out))
+        return bytes(out)
+
+    def readinto(self, view: memoryview) -> None:
+        """Fill `view` exactly, else Corrupt."""
+        if self._take(len(view), view) < len(view):
+            raise Corrupt(f"ends after {self.pos} bytes, inside a header")
 
     def skip(self, n: int) -> None:
         """Pass over `n` bytes (inflating them, counted, without keeping them); fewer at the end."""
-        while n > 0:
-            self._fill(min(n, STEP))
-            if not self.buffer:
-                return
-            taken = min(n, len(self.buffer))
-            self.buffer = self.buffer[taken:]
-            self.pos += taken
-            n -= taken
+        self._take(n)
 
     def drain(self) -> None:
+        """Pass over the rest of the element (a compressed one is inflated to its end, counted)."""
         while True:
-            self._fill(STEP)
-            if not self.buffer:
+            before = self.pos
+            self.skip(STEP)
+            if self.pos == before:
                 return
-            self.pos += len(self.buffer)
-            self.buffer = b""
 
 
 @dataclass
@@ -144,6 +151,7 @@ class Entry:
     offset: int = 0  # v5: offset of the miMATRIX content within that element's (inflated) bytes
     nbytes: int = 0  # v5: bytes of the miMATRIX content; v7.3: bytes HDF5 stores
     name_span: tuple[int, int] = (0, 0)  # v5: the name subelement within the content
+    depth: int = 0  # v5: 0 for a variable, 1 for a field of one, ...
     children: list[Entry] = field(default_factory=list)
 
     @property
@@ -172,14 +180,14 @@ def _matrix(s: _Stream, order: str, nbytes: int, name: str | None, depth: int, t
     start = s.pos
     end = start + nbytes
     if nbytes == 0:  # an empty matrix (e.g. an empty cell element)
-        return Entry(name or "", "double", (0, 0), top, start, 0)
+        return Entry(name or "", "double", (0, 0), top, start, 0, depth=depth)
     kind, flags = _subelement(s, order, end)
     if kind != MI_UINT32 or len(flags) != 8:
         raise Corrupt("a matrix without its array flags")
     word = struct.unpack(order + "I", flags[:4])[0]
     cls = CLASSES.get(word & 0xFF, f"class-{word & 0xFF}")
     if cls == "opaque":  # function handles, objects of classdef: no dims follow
-        return Entry(name or "", cls, (), top, start, nbytes)
+        return Entry(name or "", cls, (), top, start, nbytes, depth=depth)
     if word & LOGICAL_FLAG and cls not in ("sparse",):
         cls = "logical"
     kind, raw_dims = _subelement(s, order, end)
@@ -193,7 +201,7 @@ def _matrix(s: _Stream, order: str, nbytes: int, name: str | None, depth: int, t
     if kind != MI_INT8:
         raise Corrupt("a matrix without its name")
     entry = Entry(name if name is not None else raw_name.decode("latin-1"), cls, dims, top, start, nbytes,
-                  (name_start, s.pos - start))
+                  (name_start, s.pos - start), depth)
     if cls == "sparse":
         entry.cls = "sparse logical" if word & LOGICAL_FLAG else "sparse complex" if word & COMPLEX_FLAG else cls
     if cls == "struct" and entry.elements == 1 and depth < MAX_DEPTH:
@@ -268,22 +276,50 @@ def _listed(entries: list[Entry]) -> Iterator[Entry]:
 
 
 def _v5_load(path: Path, header: bytes, order: str, entry: Entry, max_ratio: float) -> Any:
-    """The one variable `entry`, as scipy reads it from a file holding only its bytes."""
+    """The one variable `entry`: a top-level one read by scipy from the file, a struct field from a
+    file made of its bytes alone (renamed x), so that its siblings are never loaded."""
     import scipy.io
 
+    if entry.depth == 0:
+        return scipy.io.loadmat(path, variable_names=[entry.name])[entry.name]
+    a, b = entry.name_span
+    name = struct.pack(order + "I", (1 << 16) | MI_INT8) + b"x\0\0\0"  # small format: miINT8, 1 byte
+    size = entry.nbytes - (b - a) + len(name)
+    blob = bytearray(HEADER + 8 + size)
+    blob[:HEADER] = header[:116] + b"\0" * 8 + header[124:]  # no subsystem data in the new file
+    blob[HEADER:HEADER + 8] = struct.pack(order + "II", MI_MATRIX, size)
+    view, at = memoryview(blob), HEADER + 8
     with opening(path, ".mat file"), open(path, "rb") as fh:
         fh.seek(entry.top)
         kind, nbytes = struct.unpack(order + "II", fh.read(8))
         s = _Stream(fh, entry.top + 8, nbytes, kind == MI_COMPRESSED, max_ratio, f"{path}: {entry.name}")
         s.skip(entry.offset)
-        content = s.read(entry.nbytes)
-    a, b = entry.name_span
-    name = struct.pack(order + "I", (1 << 16) | MI_INT8) + b"x\0\0\0"  # the variable renamed x, small format
-    body = content[:a] + name + content[b:]
-    header = header[:116] + b"\0" * 8 + header[124:]  # no subsystem data in the new file
-    blob = header + struct.pack(order + "II", MI_MATRIX, len(body)) + body
-    del content
-    return scipy.io.loadmat(io.BytesIO(blob), variable_names=["x"])["x"]
+        s.readinto(view[at:at + a])  # array flags and dimensions
+        s.skip(b - a)  # the field's own (empty) name
+        view[at + a:at + a + len(name)] = name
+        s.readinto(view[at + a + len(name):])
+    return scipy.io.loadmat(_Memory(view), variable_names=["x"])["x"]
+
+
+class _Memory:
+    """A read-only file over a buffer, without copying it (as io.BytesIO would)."""
+
+    def __init__(self, view: memoryview):
+        self.view, self.at = view, 0
+
+    def read(self, n: int | None = -1) -> bytes:
+        end = len(self.view) if n is None or n < 0 else min(self.at + n, len(self.view))
+        out = bytes(self.view[self.at:end])
+        self.at = end
+        return out
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        base = (0, self.at, len(self.view))[whence]
+        self.at = max(0, min(base + offset, len(self.view)))
+        return self.at
+
+    def tell(self) -> int:
+        return self.at
 
 
 # --- the mapping ---------------------------------------------------------------------------------
