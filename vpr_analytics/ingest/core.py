@@ -113,14 +113,20 @@ def _technique_row(dataset: str, m: TechniqueMatrix, name: str, top_k: int | Non
     }
 
 
-def existing_ground_truth(lake: Lake, dataset: str) -> GroundTruth | None:
+def _dataset_rows(lake: Lake, dataset: str, *queries: str) -> list[Any] | None:
+    """Each query's rows (polars frames) for dataset `dataset` ($d), None when the lake does not hold it."""
     if not lake.has_partition("datasets", dataset=dataset):
         return None
     with Engine(lake.root) as eng:
-        meta = eng.query("SELECT n_queries, n_refs FROM datasets WHERE dataset = $d", {"d": dataset})
-        pairs = eng.query("SELECT query_id, ref_id FROM ground_truth WHERE dataset = $d", {"d": dataset})
-    if meta.height != 1:
+        return [eng.query(q, {"d": dataset}) for q in queries]
+
+
+def existing_ground_truth(lake: Lake, dataset: str) -> GroundTruth | None:
+    rows = _dataset_rows(lake, dataset, "SELECT n_queries, n_refs FROM datasets WHERE dataset = $d",
+                         "SELECT query_id, ref_id FROM ground_truth WHERE dataset = $d")
+    if rows is None or rows[0].height != 1:
         return None
+    meta, pairs = rows
     return GroundTruth.from_pairs(pairs["query_id"].to_numpy(), pairs["ref_id"].to_numpy(),
                                   int(meta["n_queries"][0]), int(meta["n_refs"][0]), kind="lake", source=str(lake.root))
 
@@ -135,11 +141,11 @@ class StoredNames:
 
 def stored_names(lake: Lake, dataset: str) -> StoredNames | None:
     """The names stored for dataset id `dataset`, None when the lake does not hold it."""
-    if not lake.has_partition("datasets", dataset=dataset):
+    rows = _dataset_rows(lake, dataset, "SELECT name FROM datasets WHERE dataset = $d",
+                         "SELECT technique, name FROM techniques WHERE dataset = $d")
+    if rows is None:
         return None
-    with Engine(lake.root) as eng:
-        meta = eng.query("SELECT name FROM datasets WHERE dataset = $d", {"d": dataset})
-        techs = eng.query("SELECT technique, name FROM techniques WHERE dataset = $d", {"d": dataset})
+    meta, techs = rows
     name = meta["name"][0] if meta.height == 1 else None
     return StoredNames(name, dict(zip(techs["technique"].to_list(), techs["name"].to_list(), strict=True)))
 

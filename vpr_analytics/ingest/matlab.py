@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -31,6 +31,7 @@ import numpy as np
 
 from ..errors import VprError, opening
 from ..limits import MAX_RATIO, shown_bytes
+from .lazy import LazyArrays
 
 MAX_DEPTH = 4  # struct nesting followed; deeper fields are not listed
 HEADER = 128
@@ -324,22 +325,13 @@ class _Memory:
 
 # --- the mapping ---------------------------------------------------------------------------------
 
-class MatFile(Mapping[str, np.ndarray]):
+class MatFile(LazyArrays[Entry]):
     """Variable name -> array of one .mat file, each loaded on lookup within the bounds."""
 
     def __init__(self, path: Path, version: str, entries: dict[str, Entry], max_ratio: float,
                  header: bytes = b"", order: str = "<"):
-        self.path, self.version, self.entries, self.max_ratio = path, version, entries, max_ratio
-        self.header, self.order = header, order
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self.entries)
-
-    def __len__(self) -> int:
-        return len(self.entries)
-
-    def __contains__(self, key: object) -> bool:
-        return key in self.entries
+        super().__init__(path, entries, max_ratio)
+        self.version, self.header, self.order = version, header, order
 
     def __getitem__(self, key: str) -> np.ndarray:
         e = self.entries[key]

@@ -9,7 +9,7 @@ that lies about its size is stopped after that many bytes (and fails zipfile's C
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import VprError, opening
 from ..limits import MAX_RATIO, check_ratio
+from .lazy import LazyArrays
 
 MemberReader = Callable[[IO[bytes], str, int], np.ndarray]
 
@@ -30,23 +31,15 @@ def _problem(exc: BaseException) -> str:
     return _shown(lines[0]) if lines else type(exc).__name__
 
 
-class NpzArchive(Mapping[str, np.ndarray]):
+class NpzArchive(LazyArrays[zipfile.ZipInfo]):
     """Member name (without `.npy`) -> array, each read on lookup by `read_member`."""
 
     def __init__(self, path: Path, infos: dict[str, zipfile.ZipInfo], read_member: MemberReader, max_ratio: float):
-        self.path, self.infos, self.read_member, self.max_ratio = path, infos, read_member, max_ratio
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self.infos)
-
-    def __len__(self) -> int:
-        return len(self.infos)
-
-    def __contains__(self, key: object) -> bool:
-        return key in self.infos
+        super().__init__(path, infos, max_ratio)
+        self.read_member = read_member
 
     def __getitem__(self, key: str) -> np.ndarray:
-        info = self.infos[key]
+        info = self.entries[key]
         source = f"{self.path}[{_shown(key)}]"
         check_ratio(source, info.file_size, info.compress_size, self.max_ratio)
         try:
