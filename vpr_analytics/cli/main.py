@@ -38,7 +38,7 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
     "fetch": LazyCommand((_M + "images",), "Download a registered dataset (resumable, checksum-verified) and unpack it safely."),
     "registry": LazyCommand((_M + "images",), "List the datasets `vpr ingest images` and `vpr fetch` know."),
     "sql": LazyCommand((_M + "query",), "Run ad hoc SQL against views named after the lake's tables (scores, outcomes, ...)."),
-    "datasets": LazyCommand((_M + "query",), "List the datasets in the lake with their sizes, GT protocol and techniques."),
+    "datasets": LazyCommand((_M + "query",), "List the datasets in the lake with their names, sizes, GT protocol and techniques."),
     "metrics": LazyCommand((_M + "metrics",),
                            "Accuracy, R@5/10/20, AUC-PR, PR0, RP100, EP, F1max and mAP, one row per technique."),
     "pr-curve": LazyCommand((_M + "metrics",),

@@ -43,10 +43,11 @@ def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_ex
 @format_option
 @pass_ctx
 def datasets_command(ctx: Context, fmt: str) -> None:
-    """List the datasets in the lake with their sizes, GT protocol and techniques.
+    """List the datasets in the lake with their names, sizes, GT protocol and techniques.
 
-    The GT protocol says how the GT was built: variant, tolerance n of "same index +- n",
-    radius of a GT from positions, frame alignment.
+    `name` is the name the dataset was ingested under (its id is the slug of it). The GT
+    protocol says how the GT was built: variant, tolerance n of "same index +- n", radius
+    of a GT from positions, frame alignment.
     """
     frame = ctx.engine.query(
         """
