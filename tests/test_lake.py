@@ -173,8 +173,15 @@ def test_ad_hoc_sql_stays_inside_the_lake(make_lake, tmp_path):
     assert ok.exit_code == 0 and ok.output.splitlines() == ["n", "4"]
     refused = runner.invoke(cli, ["--lake", str(lake.root), "sql", f"COPY (SELECT 1) TO '{outside}'"])
     assert refused.exit_code != 0 and not outside.exists()
-    allowed = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--allow-external", f"COPY (SELECT 1 AS x) TO '{outside}'"])
-    assert allowed.exit_code == 0 and outside.exists()
+    # --allow-external widens what may be read, never what may be written
+    still = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--allow-external", f"COPY (SELECT 1 AS x) TO '{outside}'"])
+    assert still.exit_code != 0 and not outside.exists()
+    outside.write_text("x\n7\n")
+    inside_only = runner.invoke(cli, ["--lake", str(lake.root), "sql", f"SELECT x FROM read_csv('{outside}')"])
+    assert inside_only.exit_code != 0
+    read = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--allow-external", "--format", "csv",
+                               f"SELECT x FROM read_csv('{outside}')"])
+    assert read.exit_code == 0 and read.output.splitlines() == ["x", "7"]
 
 
 def test_check_recomputes_outcomes_with_sql(make_lake):

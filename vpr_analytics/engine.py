@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -13,9 +14,23 @@ import pyarrow as pa
 
 from . import sqlfiles
 from .errors import VprError
-from .lake import MANIFEST, Manifest
+from .lake import Lake
+from .readonly import Reads
 from .schema import all_schemas
+from .verify import Verifier
 from .views import view_sql
+
+THREADS_ENV = "VPR_THREADS"
+
+
+def default_threads() -> int | None:
+    """DuckDB's thread count from $VPR_THREADS (set by `vpr --threads N`), else DuckDB's default."""
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if not raw:
+        return None
+    if not raw.isdigit() or int(raw) < 1:
+        raise VprError(f"{THREADS_ENV}={raw!r}: the thread count must be a positive integer")
+    return int(raw)
 
 log = logging.getLogger("vpr_analytics.sql")
 
@@ -33,30 +48,50 @@ class Engine:
 
     `engine.sql("metrics/pr_curve", dataset="spedtest")` returns a polars DataFrame;
     `engine.query("select ...")` runs ad hoc SQL. Values are always bound parameters.
+    Before a query runs, the files of every lake table it names are verified against the
+    manifest's hashes (vpr_analytics/verify.py); `verify=False` skips that (benchmarks only).
+    `threads` (default: $VPR_THREADS, else DuckDB's choice) sets DuckDB's thread count;
+    results do not depend on it.
     """
 
-    def __init__(self, root: Path | str, *, threads: int | None = None):
+    def __init__(self, root: Path | str, *, threads: int | None = None, verify: bool = True):
         self.root = Path(root).resolve()
+        self.verify = verify
         self.con = duckdb.connect(":memory:")
+        threads = threads or default_threads()
         if threads:
             self.con.execute(f"SET threads = {int(threads)}")
+        self._verifier: Verifier | None = None
         self.refresh()
 
     def refresh(self) -> None:
         """(Re)create one view per declared table over the lake's current snapshot."""
-        manifest = Manifest.read(self.root) if (self.root / MANIFEST).exists() else None
-        for table in all_schemas().values():
+        manifest = Lake(self.root).manifest()
+        tables = all_schemas()
+        self._verifier = Verifier(self.root, manifest, list(tables)) if self.verify else None
+        for table in tables.values():
             text = f'CREATE OR REPLACE VIEW "{table.name}" AS {view_sql(table, self.root, manifest)}'
             try:
                 self.con.execute(text)
             except duckdb.Error as exc:
+                if self._verifier is not None:  # a damaged footer: name the file as any reader would
+                    self._verifier.tables([table.name])
                 raise SqlError(f"opening table {table.name} of lake {self.root}", str(exc).strip().splitlines()[0], text) from exc
 
+    def verify_reads(self, reads: Reads) -> None:
+        """Verify what a checked ad hoc query reads: the tables it names, or every file of the
+        lake when it calls a table function that may read files directly."""
+        if self._verifier is not None:
+            self._verifier.everything() if reads.files else self._verifier.tables(set(reads.tables))
+
     def restrict_to_lake(self) -> None:
-        """From now on refuse SQL that reads or writes files outside the lake (users' ad hoc SQL)."""
+        """From now on refuse SQL that reads files outside the lake (users' ad hoc SQL; what
+        may run at all is decided before, by readonly.check_read_only), and any change of
+        settings."""
         root = str(self.root).replace("'", "''") + "/"
         self.con.execute(f"SET allowed_directories = ['{root}']")
         self.con.execute("SET enable_external_access = false")
+        self.con.execute("SET lock_configuration = true")
 
     def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
         """Expose an in-memory table to SQL under `name` (replacing any previous one)."""
@@ -69,6 +104,8 @@ class Engine:
         return {r[0] for r in rows}
 
     def _run(self, what: str, text: str, params: dict[str, Any] | None) -> pa.Table:
+        if self._verifier is not None:
+            self._verifier.named_in(text)
         start = time.perf_counter()
         try:
             relation = self.con.sql(text, params=params or None)

@@ -16,7 +16,6 @@ imported only when a SparkEngine is made.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import re
@@ -34,7 +33,8 @@ import pyarrow as pa
 from . import sqlfiles
 from .engine import SqlError, _to_polars
 from .errors import VprError
-from .lake import MANIFEST, Manifest
+from .lake import Lake
+from .manifest import MANIFEST, Manifest
 from .schema import TableSchema, all_schemas
 
 log = logging.getLogger("vpr_analytics.sql")
@@ -157,9 +157,9 @@ class SparkEngine:
     def _path(self, relative: str) -> str:
         return f"{self.root}/{relative}" if isinstance(self.root, str) else str(self.root / relative)
 
-    def _manifest(self) -> Manifest | None:
+    def _manifest(self) -> Manifest:
         if isinstance(self.root, Path):
-            return Manifest.read(self.root) if (self.root / MANIFEST).exists() else None
+            return Lake(self.root).manifest()
         try:  # through Hadoop's FileSystem: Spark's readers skip files named _* as hidden
             context = self._base.sparkContext
             path = context._jvm.org.apache.hadoop.fs.Path(self._path(MANIFEST))
@@ -170,21 +170,14 @@ class SparkEngine:
                 stream.close()
         except Exception as exc:
             raise VprError(f"cannot read the lake's manifest {self._path(MANIFEST)}: {str(exc).splitlines()[0]}") from None
-        raw = json.loads(text)
-        return Manifest(raw.get("version", 0), raw.get("files", {}), raw.get("retired", {}), raw.get("committed_at", ""))
+        return Manifest.parse(text, self._path(MANIFEST))
 
     def refresh(self) -> None:
         """(Re)create one temp view per declared table over the lake's current snapshot."""
         manifest = self._manifest()
         for table in all_schemas().values():
-            files = manifest.table_files(table.name) if manifest is not None else self._glob(table)
+            files = manifest.table_files(table.name)
             self._table_frame(table, files).createOrReplaceTempView(table.name)
-
-    def _glob(self, table: TableSchema) -> list[str]:
-        """Without a manifest (a writer's staging folder): the table's Parquet files on disk."""
-        if not isinstance(self.root, Path) or not (self.root / table.name).is_dir():
-            return []
-        return sorted(str(p.relative_to(self.root)) for p in (self.root / table.name).rglob("*.parquet"))
 
     def _table_frame(self, table: TableSchema, files: list[str]) -> Any:
         from pyspark.sql import functions as F

@@ -9,22 +9,22 @@ one `os.replace`: that is the commit point. Readers take the manifest they find 
 open the lake, so they see the old lake or the new one, never a mix; files dropped from the
 manifest are deleted only after a grace period, so a reader that opened the old manifest
 can finish. A writer killed at any point leaves the previous manifest in force; its
-leftovers are ignored by readers and removed by `repair()`.
+leftovers (marked as such by its staging folder, which outlives its moves) are ignored by
+readers and removed by `repair()`. Nothing here deletes a file unless a valid manifest
+calls it retired or it belongs to a transaction that never committed (manifest.py checks
+every entry; lake_recover.py rebuilds a lost manifest).
 """
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
-import hashlib
-import json
 import os
 import shutil
 import sys
 import time
 import uuid
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import polars as pl
@@ -33,12 +33,15 @@ import pyarrow.parquet as pq
 
 from .errors import VprError
 from .faults import checkpoint
+from .manifest import MANIFEST, Manifest, ManifestError, fsync_dir, history_versions, link_problem
 from .schema import TableSchema, all_schemas, schema
+from .verify import file_sha256
 from .views import write_duckdb_file
+
+__all__ = ["MANIFEST", "Manifest", "ManifestError", "Lake", "Transaction", "partition_path", "file_sha256"]
 
 STAGING = ".staging"
 LOCK = ".lock"
-MANIFEST = "_manifest.json"
 DEFAULT_LAKE = "lake"
 RETIRED_GRACE_SECONDS = 300.0
 
@@ -65,57 +68,16 @@ def partition_path(table: TableSchema, values: dict[str, str]) -> Path:
     return Path(table.name, *parts)
 
 
-@dataclass
-class Manifest:
-    """The committed state of the lake: every live file with its row count and hash."""
-
-    version: int = 0
-    files: dict[str, dict] = field(default_factory=dict)
-    retired: dict[str, float] = field(default_factory=dict)
-    committed_at: str = ""
-
-    @classmethod
-    def read(cls, root: Path) -> Manifest:
-        path = root / MANIFEST
-        try:
-            raw = json.loads(path.read_text())
-        except FileNotFoundError:
-            return cls()
-        except (OSError, ValueError) as exc:
-            raise VprError(f"{path}: the lake's manifest is unreadable ({exc}); run `vpr lake check`") from None
-        return cls(raw.get("version", 0), raw.get("files", {}), raw.get("retired", {}), raw.get("committed_at", ""))
-
-    def write(self, root: Path) -> None:
-        tmp = root / f".{MANIFEST}.{os.getpid()}.{uuid.uuid4().hex[:6]}"
-        body = {"format": 1, "version": self.version, "committed_at": self.committed_at,
-                "files": self.files, "retired": self.retired}
-        try:
-            with open(tmp, "w") as fh:
-                json.dump(body, fh, indent=1, sort_keys=True)
-                fh.flush()
-                os.fsync(fh.fileno())
-            checkpoint("manifest.replace")
-            os.replace(tmp, root / MANIFEST)  # the commit point
-        finally:
-            tmp.unlink(missing_ok=True)
-        _fsync_dir(root)
-
-    def table_files(self, table: str) -> list[str]:
-        prefix = table + "/"
-        return sorted(f for f in self.files if f.startswith(prefix))
-
-
-def _fsync_dir(path: Path) -> None:
-    with contextlib.suppress(OSError):
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
 def _under(file: str, prefix: Path) -> bool:
     return Path(file).parent == prefix or prefix in Path(file).parents
+
+
+def transaction_of(name: str) -> str | None:
+    """The id of the transaction that wrote data file `name` (`part-<txn>-<n>.parquet`)."""
+    if not (name.startswith("part-") and name.endswith(".parquet")):
+        return None
+    txn, _, n = name[len("part-"):-len(".parquet")].rpartition("-")
+    return txn if txn and n.isdigit() else None
 
 
 class Lake:
@@ -126,7 +88,19 @@ class Lake:
         return self.root.is_dir()
 
     def manifest(self) -> Manifest:
-        return Manifest.read(self.root)
+        """The committed manifest, every entry checked (ManifestError if damaged).
+
+        A lake without a manifest is empty, unless data files that no running or dead
+        writer is staging are on disk: then the manifest was lost, and nothing may trust
+        or extend the empty one (ManifestError; `vpr lake recover` rebuilds it)."""
+        manifest = Manifest.read(self.root)
+        if manifest is not None:
+            return manifest
+        orphans = self.unlisted(Manifest())[1]
+        if orphans:
+            raise ManifestError(f"{self.root / MANIFEST}: missing, but the lake holds {len(orphans)} data file(s); "
+                                "run `vpr lake check`, then `vpr lake recover`")
+        return Manifest()
 
     def has_partition(self, table: str, **values: str) -> bool:
         prefix = partition_path(schema(table), values)
@@ -164,15 +138,44 @@ class Lake:
     def transaction(self, *, wait: bool = True) -> Transaction:
         return Transaction(self, wait=wait)
 
-    def leftovers(self) -> list[Path]:
-        """Files and folders no committed manifest refers to: dead writers' staging and files."""
-        live = set(self.manifest().files) | set(self.manifest().retired)
-        out = [p for p in (self.root / STAGING).iterdir()] if (self.root / STAGING).is_dir() else []
-        out += [p for p in self.root.glob(f".{MANIFEST}.*")]
+    def data_files(self) -> list[str]:
+        """Every `.parquet` file in the declared tables' folders (relative paths; symlinked
+        folders are not entered)."""
+        out = []
         for table in all_schemas():
             folder = self.root / table
-            if folder.is_dir():
-                out += [p for p in folder.rglob("*.parquet") if str(p.relative_to(self.root)) not in live]
+            if not folder.is_dir() or folder.is_symlink():
+                continue
+            for dirpath, _, names in os.walk(folder):
+                rel_dir = os.path.relpath(dirpath, self.root)
+                out += [f"{rel_dir}/{n}" for n in names if n.endswith(".parquet")]
+        return sorted(out)
+
+    def unlisted(self, manifest: Manifest) -> tuple[list[str], list[str]]:
+        """Data files `manifest` does not list, split into (staged, orphans).
+
+        Staged files belong to a transaction whose staging folder still exists: a writer
+        still running, or killed before its commit. They never held committed data. An
+        orphan may have: the manifest lost track of it (`vpr lake check` calls that damage,
+        `vpr lake recover` restores it); nothing deletes an orphan."""
+        known = set(manifest.files) | set(manifest.retired)
+        staging = self.root / STAGING
+        staged: list[str] = []
+        orphans: list[str] = []
+        for rel in self.data_files():
+            if rel in known:
+                continue
+            txn = transaction_of(Path(rel).name)
+            (staged if txn and (staging / txn).is_dir() else orphans).append(rel)
+        return staged, orphans
+
+    def leftovers(self) -> list[Path]:
+        """What dead (or running) writers left that no commit refers to: staging folders,
+        half-written manifests and the files of uncommitted transactions."""
+        manifest = self.manifest()
+        out = [p for p in (self.root / STAGING).iterdir()] if (self.root / STAGING).is_dir() else []
+        out += [p for p in self.root.glob(f".{MANIFEST}.*")]
+        out += [self.root / rel for rel in self.unlisted(manifest)[0]]
         return sorted(out)
 
     def collect_garbage(self, *, grace: float = RETIRED_GRACE_SECONDS) -> list[str]:
@@ -183,29 +186,54 @@ class Lake:
         if not gone:
             return []
         for f in gone:
-            (self.root / f).unlink(missing_ok=True)
-            _remove_empty_parents(self.root / f, self.root)
+            checkpoint("lake.collect")
+            _remove_inside(self.root, f)
             del manifest.retired[f]
+        manifest.version = next_version(self.root, manifest)
         manifest.write(self.root)
         return gone
 
     def repair(self) -> list[Path]:
-        """Remove every leftover of dead writers and every retired file; return what went."""
+        """Remove every leftover of dead writers and every retired file; return what went.
+
+        Needs a valid manifest (ManifestError otherwise): only files it calls retired, and
+        files of transactions that never committed, are removed; orphans stay."""
         with self.lock():
-            removed = self.leftovers()
-            for p in removed:
-                if p.is_dir():
+            manifest = self.manifest()
+            staged = [self.root / rel for rel in self.unlisted(manifest)[0]]
+            # the staged files first: their staging folder is what marks them as never committed
+            for p in staged:
+                checkpoint("repair.remove")
+                _remove_inside(self.root, str(p.relative_to(self.root)))
+            rest = [p for p in (self.root / STAGING).iterdir()] if (self.root / STAGING).is_dir() else []
+            rest += [p for p in self.root.glob(f".{MANIFEST}.*")]
+            for p in rest:
+                checkpoint("repair.remove")
+                if p.is_dir() and not p.is_symlink():
                     shutil.rmtree(p, ignore_errors=True)
                 else:
                     p.unlink(missing_ok=True)
-                    _remove_empty_parents(p, self.root)
+            with contextlib.suppress(OSError):
+                (self.root / STAGING).rmdir()
+            removed = staged + sorted(rest)
             removed += [self.root / f for f in self.collect_garbage(grace=0.0)]
         return removed
 
 
-def _remove_empty_parents(path: Path, root: Path) -> None:
+def next_version(root: Path, manifest: Manifest) -> int:
+    """The version of the next commit: above the current one and every kept copy."""
+    return max([manifest.version, *history_versions(root)]) + 1
+
+
+def _remove_inside(root: Path, rel: str) -> None:
+    """Delete the lake file `root/rel` and its emptied folders, never anything outside the lake."""
+    if link_problem(root, rel) is not None:
+        return  # a manifest naming such a path is refused when read; this guards the moment of deletion
+    path = root / rel
+    path.unlink(missing_ok=True)
+    real_root = os.path.realpath(root)
     parent = path.parent
-    while parent != root and root in parent.parents:
+    while parent != root and root in parent.parents and os.path.realpath(parent).startswith(real_root + "/"):
         try:
             parent.rmdir()
         except OSError:
@@ -234,6 +262,7 @@ class Transaction:
         self._lock = self.lake.lock(wait=self.wait)
         self._lock.__enter__()
         try:
+            self.lake.manifest()  # a damaged or lost manifest is refused before anything is staged
             self.staging.mkdir(parents=True, exist_ok=False)
         except BaseException:
             self._lock.__exit__(None, None, None)
@@ -314,13 +343,15 @@ class Transaction:
                     rows += part.num_rows
         except OSError as exc:  # ENOSPC, EIO, quota: the transaction aborts, the lake stays as it was
             raise VprError(f"cannot write {folder / name}: {exc.strerror or exc}") from None
-        self._staged[str(rel / name)] = {"rows": rows, "sha256": file_sha256(folder / name)}
+        self._staged[str(rel / name)] = {"rows": rows, "bytes": (folder / name).stat().st_size,
+                                         "sha256": file_sha256(folder / name)}
         self.rows[spec.name] = self.rows.get(spec.name, 0) + rows
 
     def commit(self) -> None:
         """Move the staged files into place, then switch the manifest (the commit point)."""
         root = self.lake.root
         old = self.lake.manifest()
+        version = next_version(root, old)
         written_parts = {Path(f).parent for f in self._staged}
         dropped = [f for f in old.files if any(_under(f, p) for p in self._replace | written_parts)]
         moved: list[str] = []
@@ -330,23 +361,22 @@ class Transaction:
                 (root / rel).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(self.staging / rel, root / rel)
                 moved.append(rel)
-            _fsync_dir(root)
-            self._switch_manifest(old, dropped)
+            fsync_dir(root)
+            self._switch_manifest(old, version, dropped)
         except BaseException as exc:
-            if not (root / MANIFEST).exists() or self.lake.manifest().version == old.version:
+            if _committed_version(root) != version:
                 for rel in moved:  # not committed: take our files back out of the table folders
-                    (root / rel).unlink(missing_ok=True)
-                    _remove_empty_parents(root / rel, root)
+                    _remove_inside(root, rel)
             if isinstance(exc, OSError):
                 raise VprError(f"cannot commit to lake {root}: {exc.strerror or exc}") from None
             raise
         self.lake.collect_garbage()
 
-    def _switch_manifest(self, old: Manifest, dropped: list[str]) -> None:
+    def _switch_manifest(self, old: Manifest, version: int, dropped: list[str]) -> None:
         root = self.lake.root
         now = time.time()
         new = Manifest(
-            version=old.version + 1,
+            version=version,
             files={**{f: v for f, v in old.files.items() if f not in dropped}, **self._staged},
             retired={**old.retired, **dict.fromkeys(dropped, now)},
             committed_at=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(now)),
@@ -357,12 +387,13 @@ class Transaction:
         write_duckdb_file(root, new)
 
 
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+def _committed_version(root: Path) -> int | None:
+    """The version `_manifest.json` holds now (None if it is absent or unreadable)."""
+    try:
+        manifest = Manifest.read(root)
+    except ManifestError:
+        return None
+    return manifest.version if manifest is not None else None
 
 
 def tables_with_dataset() -> list[str]:

@@ -1,4 +1,5 @@
-"""`vpr lake check`: verify every committed file against the manifest and data_schema/."""
+"""`vpr lake check`: verify the manifest, every committed file against it and data_schema/,
+and that no file on disk holding data is missing from it."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .lake import Lake, file_sha256
+from .manifest import MANIFEST, Manifest, diagnose
 from .schema import all_schemas
 
 
@@ -18,10 +20,30 @@ class Problem:
     problem: str
 
 
+RECOVER = "run `vpr lake recover`"
+
+
+def check_manifest(lake: Lake) -> tuple[Manifest | None, list[Problem]]:
+    """The manifest if it can be trusted, and every problem of it: invalid JSON, wrong shape,
+    entries outside the lake, lost (no manifest but data files on disk)."""
+    manifest, problems = diagnose(lake.root / MANIFEST, lake.root)
+    if problems:
+        return None, [Problem(f"{MANIFEST}{': ' + where if where else ''}", f"{problem}; {RECOVER}")
+                      for where, problem in problems]
+    if manifest is None:
+        orphans = lake.unlisted(Manifest())[1]
+        if orphans:
+            return None, [Problem(MANIFEST, f"no manifest, but {len(orphans)} data file(s) on disk; {RECOVER}")]
+        manifest = Manifest()
+    return manifest, []
+
+
 def check_lake(lake: Lake, *, hashes: bool = True) -> list[Problem]:
-    """Every problem found: missing, truncated or altered files, schema drift, id ranges."""
-    manifest = lake.manifest()
-    problems: list[Problem] = []
+    """Every problem found: a damaged or lost manifest, missing, truncated or altered files,
+    schema drift, id ranges, and data files on disk the manifest does not list."""
+    manifest, problems = check_manifest(lake)
+    if manifest is None:
+        return problems
     schemas = all_schemas()
     for rel, meta in sorted(manifest.files.items()):
         path = lake.root / rel
@@ -47,9 +69,18 @@ def check_lake(lake: Lake, *, hashes: bool = True) -> list[Problem]:
             problems.append(Problem(rel, f"schema {got.names} does not match data_schema/{table}.toml"))
         if rows != meta.get("rows"):
             problems.append(Problem(rel, f"has {rows} rows, {meta.get('rows')} recorded at commit"))
+    for rel in lake.unlisted(manifest)[1]:
+        problems.append(Problem(rel, f"is on disk with {_rows(lake.root / rel)} but not in the manifest; {RECOVER}"))
     if not problems:
         problems += _check_id_ranges(lake)
     return problems
+
+
+def _rows(path: Path) -> str:
+    try:
+        return f"{pq.ParquetFile(path).metadata.num_rows} row(s) of data"
+    except (pa.ArrowException, OSError):
+        return "content that is not readable Parquet"
 
 
 def check_outcomes(lake: Lake) -> list[Problem]:

@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from .manifest import Manifest
 from .schema import TableSchema, all_schemas
-
-if TYPE_CHECKING:
-    from .lake import Manifest
 
 
 def _quote_path(path: Path) -> str:
@@ -28,32 +25,22 @@ def _file_columns(files: list[Path]) -> set[str]:
     return names
 
 
-def view_sql(table: TableSchema, root: Path, manifest: Manifest | None = None) -> str:
-    """A SELECT over the table's Parquet files, or an empty typed SELECT.
-
-    With a manifest (a committed lake) the view lists exactly the manifest's files, so the
-    reader keeps a consistent snapshot; without one (a writer's staging folder) it globs.
-    """
-    cols = ", ".join(f'CAST("{c.name}" AS {c.duckdb_type}) AS "{c.name}"' for c in table.columns)
+def view_sql(table: TableSchema, root: Path, manifest: Manifest) -> str:
+    """A SELECT over exactly the manifest's files of the table (so a reader keeps a
+    consistent snapshot), or an empty typed SELECT when it has none."""
     hive_types = ", ".join(f"'{p}': VARCHAR" for p in table.partition_by)
     # union_by_name: files written before a column was declared read it as NULL
     hive = f", union_by_name = true, hive_partitioning = true, hive_types = {{{hive_types}}}" if table.partition_by else ", union_by_name = true"
-    if manifest is not None:
-        files = [root / f for f in manifest.table_files(table.name)]
-        if files:
-            present = _file_columns(files) | set(table.partition_by)
-            cols = ", ".join(
-                f'CAST("{c.name}" AS {c.duckdb_type}) AS "{c.name}"' if c.name in present
-                else f'CAST(NULL AS {c.duckdb_type}) AS "{c.name}"'  # declared after every file was written
-                for c in table.columns
-            )
-            listed = ", ".join(_quote_path(f) for f in files)
-            return f"SELECT {cols} FROM read_parquet([{listed}]{hive})"
-    else:
-        folder = root / table.name
-        if folder.is_dir() and next(folder.rglob("*.parquet"), None) is not None:
-            glob = folder / ("*/" * len(table.partition_by) + "*.parquet")
-            return f"SELECT {cols} FROM read_parquet({_quote_path(glob)}{hive})"
+    files = [root / f for f in manifest.table_files(table.name)]
+    if files:
+        present = _file_columns(files) | set(table.partition_by)
+        cols = ", ".join(
+            f'CAST("{c.name}" AS {c.duckdb_type}) AS "{c.name}"' if c.name in present
+            else f'CAST(NULL AS {c.duckdb_type}) AS "{c.name}"'  # declared after every file was written
+            for c in table.columns
+        )
+        listed = ", ".join(_quote_path(f) for f in files)
+        return f"SELECT {cols} FROM read_parquet([{listed}]{hive})"
     nulls = ", ".join(f'CAST(NULL AS {c.duckdb_type}) AS "{c.name}"' for c in table.columns)
     return f"SELECT {nulls} FROM (SELECT 1) AS empty_table WHERE false"
 

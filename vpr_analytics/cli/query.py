@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from ..errors import VprError
+from ..readonly import check_read_only
 from .common import Context, emit, format_option, pass_ctx
 
 
@@ -14,14 +15,18 @@ from .common import Context, emit, format_option, pass_ctx
 @click.argument("query", required=False)
 @click.option("--file", "sql_file", type=click.Path(path_type=Path), help="Read the query from a .sql file.")
 @click.option("--allow-external", is_flag=True,
-              help="Let the query read or write files outside the lake (COPY ... TO, read_csv of other files).")
+              help="Let the query read files outside the lake (read_csv of other files, ...); it never lets it write.")
 @format_option
 @pass_ctx
 def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_external: bool, fmt: str) -> None:
-    """Run ad hoc SQL against views named after the lake's tables (scores, outcomes, ...).
+    """Run read-only SQL against views named after the lake's tables (scores, outcomes, ...).
 
-    Queries may only touch files inside the lake unless --allow-external is given, so a
-    .sql file from someone else cannot write elsewhere on the machine.
+    Only statements that read run (SELECT, WITH, VALUES, DESCRIBE, SHOW, SUMMARIZE, EXPLAIN,
+    reporting PRAGMAs), as DuckDB's parser types them; COPY, ATTACH, CREATE, INSERT, SET,
+    INSTALL, LOAD, CALL and the rest are refused before anything runs, so a .sql file from
+    someone else cannot change the lake or write anywhere. Queries read only the lake's
+    files unless --allow-external is given. The files a query reads are verified against
+    the manifest's hashes first.
     """
     if (query is None) == (sql_file is None):
         raise VprError("give either a QUERY argument or --file q.sql")
@@ -33,7 +38,10 @@ def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_ex
         except UnicodeDecodeError as exc:
             raise VprError(f"cannot read {sql_file}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     assert query is not None
+    reads = check_read_only(query)  # before the engine opens: nothing runs unless every statement reads
     engine = ctx.engine
+    if hasattr(engine, "verify_reads"):
+        engine.verify_reads(reads)
     if not allow_external and hasattr(engine, "restrict_to_lake"):
         engine.restrict_to_lake()
     emit(engine.query(query), fmt)
