@@ -8,6 +8,8 @@
 -- description: m GT refs left out right after the list (rank n_stored + j, precision at most
 -- description: (h + j) / (n_stored + j) with h GT refs found): an upper bound. n_queries_bounded =
 -- description: queries with a GT ref left out; when it is 0, map = map_upper is exact.
+-- description: Sums are exact, so independent of the order threads add them (docs/methods.md §1):
+-- description: each term (<= 1) is rounded to a multiple of 2^-60 and the integers summed as DECIMAL.
 -- param: dataset  the dataset id
 WITH ap_gt AS (
     SELECT query_id, ref_id FROM ground_truth WHERE dataset = $dataset
@@ -40,7 +42,9 @@ ap_hits AS (
     FROM ap_gt_rank
 ),
 ap_found AS (
-    SELECT technique, query_id, sum(CAST(n_relevant_so_far AS DOUBLE) / ref_rank) AS precision_sum,
+    SELECT technique, query_id,
+           sum(CAST(round(CAST(n_relevant_so_far AS DOUBLE) / ref_rank * 1152921504606846976.0) AS DECIMAL(38, 0)))
+               AS precision_sum,
            count(*) AS n_found
     FROM ap_hits GROUP BY technique, query_id
 ),
@@ -55,15 +59,17 @@ ap_missing AS (
 ),
 ap_missing_best AS (
     SELECT m.technique, m.query_id,
-           sum(CAST(coalesce(f.n_found, 0) + m.j AS DOUBLE) / (m.n_stored + m.j)) AS precision_sum
+           sum(CAST(round(CAST(coalesce(f.n_found, 0) + m.j AS DOUBLE) / (m.n_stored + m.j)
+                          * 1152921504606846976.0) AS DECIMAL(38, 0))) AS precision_sum
     FROM ap_missing AS m
     LEFT JOIN ap_found AS f ON f.technique = m.technique AND f.query_id = m.query_id
     GROUP BY m.technique, m.query_id
 ),
 ap_query AS (
     SELECT l.technique, l.query_id,
-           coalesce(f.precision_sum, 0.0) / l.n_relevant AS average_precision,
-           (coalesce(f.precision_sum, 0.0) + coalesce(mb.precision_sum, 0.0)) / l.n_relevant AS average_precision_upper,
+           CAST(coalesce(f.precision_sum, 0) AS DOUBLE) / 1152921504606846976.0 / l.n_relevant AS average_precision,
+           CAST(coalesce(f.precision_sum, 0) + coalesce(mb.precision_sum, 0) AS DOUBLE) / 1152921504606846976.0
+               / l.n_relevant AS average_precision_upper,
            coalesce(f.n_found, 0) < l.n_relevant AS bounded
     FROM ap_lists AS l
     LEFT JOIN ap_found AS f ON f.technique = l.technique AND f.query_id = l.query_id
@@ -71,8 +77,10 @@ ap_query AS (
 )
 SELECT technique,
        count(*) AS n_queries_with_gt,
-       avg(average_precision) AS map,
-       avg(average_precision_upper) AS map_upper,
+       CAST(sum(CAST(round(average_precision * 1152921504606846976.0) AS DECIMAL(38, 0))) AS DOUBLE)
+           / 1152921504606846976.0 / count(*) AS map,
+       CAST(sum(CAST(round(average_precision_upper * 1152921504606846976.0) AS DECIMAL(38, 0))) AS DOUBLE)
+           / 1152921504606846976.0 / count(*) AS map_upper,
        CAST(sum(CASE WHEN bounded THEN 1 ELSE 0 END) AS BIGINT) AS n_queries_bounded
 FROM ap_query
 GROUP BY technique

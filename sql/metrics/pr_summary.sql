@@ -7,6 +7,8 @@
 -- description: one) with precision exactly 1; EP = (PR0 + RP100) / 2; F1max = max over all points of
 -- description: 2PR / (P + R). Edge rule: a zero denominator gives NULL (NaN in the frame); a point with
 -- description: P + R = 0 has no F1 and is skipped by the max; undefined recall makes AUC-PR and F1max NULL.
+-- description: The trapezoids are summed exactly, so independent of the order threads add them
+-- description: (docs/methods.md §1): each area (<= 1) is rounded to a multiple of 2^-60, summed as DECIMAL.
 WITH ps_counts AS (
     SELECT system,
            count(*) AS n_queries,
@@ -24,7 +26,10 @@ ps_ordered AS (
 ),
 ps_curve AS (
     SELECT system,
-           sum(CASE WHEN point_order > 1 THEN (recall - prev_recall) * (precision + prev_precision) / 2 END) AS auc_pr,
+           CAST(sum(CASE WHEN point_order > 1
+                         THEN CAST(round((recall - prev_recall) * (precision + prev_precision) / 2
+                                         * 1152921504606846976.0) AS DECIMAL(38, 0)) END) AS DOUBLE)
+               / 1152921504606846976.0 AS auc_pr,
            max(CASE WHEN point_order = 2 THEN precision END) AS pr0,
            max(CASE WHEN threshold IS NOT NULL AND n_true_positive = n_predicted THEN recall END) AS recall_at_precision_1,
            max(2 * precision * recall / NULLIF(precision + recall, 0)) AS f1_max

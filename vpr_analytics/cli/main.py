@@ -41,11 +41,15 @@ COMMAND_MODULES = [
               help="Query engine: DuckDB on this machine, or Apache Spark (the `spark` extra and Java 17).")
 @click.option("--spark-master", default="local[2]", show_default=True,
               help="Spark master for --engine spark: local[N], spark://HOST:7077, yarn, k8s://...")
+@click.option("--threads", type=click.IntRange(min=1), default=None, envvar="VPR_THREADS", show_envvar=True,
+              help="DuckDB threads (default: DuckDB's choice, all cores). Results are identical for any count.")
 @click.version_option(__version__, prog_name="vpr")
 @click.pass_context
 def cli(click_ctx: click.Context, lake: Path | None, debug: bool, no_wait: bool, engine_name: str,
-        spark_master: str) -> None:
+        spark_master: str, threads: int | None) -> None:
     """Analytics for ensembles of Visual Place Recognition techniques."""
+    if threads is not None:  # every engine of this process (pipeline steps included) uses it
+        os.environ["VPR_THREADS"] = str(threads)
     if debug:
         logging.basicConfig(level=logging.DEBUG, format="%(name)s: %(message)s")
     click_ctx.obj = Context(lake_root=lake if lake is not None else default_root(), debug=debug, no_wait=no_wait,
