@@ -3,24 +3,17 @@ runs, and every file of the lake is byte-identical afterwards."""
 
 from __future__ import annotations
 
-import hashlib
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from lake_helpers import every_file, run
 
-from vpr_analytics.cli.main import main
 from vpr_analytics.readonly import check_read_only, reads
 
 REFUSED = "Error: vpr sql runs read-only queries; {} is refused"
-
-
-def every_file(root: Path) -> dict[str, str]:
-    """Every file under the lake, the lock and the manifest copies included, with its hash."""
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
@@ -32,21 +25,6 @@ def lake(tmp_path_factory):
     built = build_lake(root, "d", {"a": rng.random((6, 5)), "b": rng.random((6, 5))}, [[0], [1], [], [3], [4], [0]])
     run(["--lake", str(root), "metrics", "-d", "d", "--format", "csv"])  # a result table too
     return built
-
-
-def run(argv: list[str]) -> tuple[int, str, str]:
-    """`vpr argv` in this process through the CLI's own error handler: (status, stdout, stderr)."""
-    import contextlib
-    import io
-
-    out, err = io.StringIO(), io.StringIO()
-    code = 0
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            main(argv)
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-    return code, out.getvalue(), err.getvalue()
 
 
 def write_attempts(root: Path, outside: Path) -> list[tuple[str, str]]:

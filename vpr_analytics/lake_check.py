@@ -28,7 +28,7 @@ def check_manifest(lake: Lake) -> tuple[Manifest | None, list[Problem]]:
     entries outside the lake, lost (no manifest but data files on disk)."""
     manifest, problems = diagnose(lake.root / MANIFEST, lake.root)
     if problems:
-        return None, [Problem(f"{MANIFEST}{': ' + where if where else ''}", f"{problem}; {RECOVER}")
+        return None, [Problem(MANIFEST, f"{where + ' ' if where else ''}{problem}; {RECOVER}")
                       for where, problem in problems]
     if manifest is None:
         orphans = lake.unlisted(Manifest())[1]

@@ -154,7 +154,7 @@ def recover(lake: Lake) -> RecoverReport:
         if not current_bad and base_name == MANIFEST and not restored and not report.quarantined and not missing:
             return report  # the manifest is intact; nothing to do
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        if (root / MANIFEST).exists() and (current_bad or base_name != MANIFEST):
+        if (root / MANIFEST).exists():  # what it replaces is kept, damaged or not
             report.backup = root / f"_manifest.damaged-{stamp}.json"
             checkpoint("recover.backup")
             tmp = report.backup.with_name(f".{report.backup.name}.tmp")
