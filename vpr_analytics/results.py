@@ -6,8 +6,11 @@ import polars as pl
 import pyarrow as pa
 
 from .errors import VprError
+from .faults import checkpoint
 from .lake import Lake
 from .schema import schema
+
+Result = tuple[str, pl.DataFrame | pa.Table, dict[str, str]]  # (table, data, partition)
 
 
 def write_result(lake: Lake, table: str, data: pl.DataFrame | pa.Table, *, wait: bool = True, **partition: str) -> None:
@@ -16,9 +19,16 @@ def write_result(lake: Lake, table: str, data: pl.DataFrame | pa.Table, *, wait:
     `data` carries every column of the table, partition columns included; the write is
     atomic like every lake write.
     """
-    spec = schema(table)
-    if spec.kind != "result":
-        raise VprError(f"table {table} is not a result table")
+    write_results(lake, [(table, data, partition)], wait=wait)
+
+
+def write_results(lake: Lake, results: list[Result], *, wait: bool = True) -> None:
+    """Replace several result partitions in one transaction: all of them or none."""
+    for table, _, _ in results:
+        if schema(table).kind != "result":
+            raise VprError(f"table {table} is not a result table")
     with lake.transaction(wait=wait) as tx:
-        tx.replace(table, **partition)
-        tx.write(table, data, origin=table)
+        for table, data, partition in results:
+            tx.replace(table, **partition)
+            checkpoint("results.write")
+            tx.write(table, data, origin=table)

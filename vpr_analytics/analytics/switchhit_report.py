@@ -15,7 +15,7 @@ from scipy.stats import binom
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
-from ..results import write_result
+from ..results import write_results
 from .significance import Z_CRITICAL, mcnemar, mcnemar_z
 from .switchhit import SwitchHitConfig, check_techniques, decide, prepare, runs_frame
 
@@ -187,10 +187,13 @@ def save_decisions(lake: Lake, dataset: str, decisions: pl.DataFrame, techniques
     if "combination" not in decisions.columns:
         decisions = decisions.with_columns(pl.lit("+".join(techniques)).alias("combination"))
     rows = decisions.with_columns(pl.lit(dataset).alias("dataset"), pl.lit(run).alias("run"))
-    write_result(lake, "switchhit_decisions", rows.select(
-        "dataset", "run", "combination", "query_id", "fold", "path", "n_switches", "chosen", "top1_ref_id",
-        "posterior", "correct", "techniques_run"), wait=wait, dataset=dataset, run=run)
     meta = pl.DataFrame({"dataset": [dataset], "run": [run], "techniques": [techniques],
                          "config": [json.dumps(config.as_dict(), sort_keys=True)],
                          "created_at": [datetime.now(UTC)]})
-    write_result(lake, "switchhit_runs", meta, wait=wait, dataset=dataset, run=run)
+    keys = {"dataset": dataset, "run": run}
+    write_results(lake, [  # one transaction: a run's decisions never without its settings
+        ("switchhit_decisions", rows.select(
+            "dataset", "run", "combination", "query_id", "fold", "path", "n_switches", "chosen", "top1_ref_id",
+            "posterior", "correct", "techniques_run"), keys),
+        ("switchhit_runs", meta, keys),
+    ], wait=wait)

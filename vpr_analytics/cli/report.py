@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from ..atomic import write_atomically
 from ..errors import VprError
 from ..report.build import build_chart, chart_names, check_datasets, registry, write_report
 from ..report.data import ReportData
@@ -97,13 +98,12 @@ def chart_command(ctx: Context, name: str | None, datasets: tuple[str, ...], tec
     dss = _datasets(ctx, datasets)
     data = ReportData(ctx.engine, ctx.lake, dss, _techniques(ctx, dss, techniques))
     chart = build_chart(data, name)
-    out.parent.mkdir(parents=True, exist_ok=True)
     if fmt == "svg":
-        out.write_text(to_svg(chart), encoding="utf-8")
+        write_atomically(out, to_svg(chart))
     elif fmt == "png":
-        out.write_bytes(to_png(chart))
+        write_atomically(out, to_png(chart))
     else:
-        out.write_text(single_chart_page(chart, f"{name} ({', '.join(dss)})"), encoding="utf-8")
+        write_atomically(out, single_chart_page(chart, f"{name} ({', '.join(dss)})"))
     note(f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB)")
 
 

@@ -11,6 +11,7 @@ from types import ModuleType
 from typing import Any
 
 from .. import __version__
+from ..atomic import write_atomically
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
@@ -130,10 +131,7 @@ def write_report(engine: Engine, lake: Lake, datasets: list[str], out: Path, *,
                          "(thinned or aggregated where a chart says so); analysis settings in each chart's subtitle",
               **(parameters or {})}
     text = render_page(sections, provenance(data, params))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(out)
+    write_atomically(out, text)  # a temporary file, then one rename: never half a report
     items = [i for s in sections for i in s.items]
     return ReportResult(out, out.stat().st_size, [s.id for s in sections],
                         sum(isinstance(i, ChartItem) for i in items), sum(isinstance(i, TableItem) for i in items))
