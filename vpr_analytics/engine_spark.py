@@ -36,6 +36,7 @@ from .errors import VprError
 from .lake import Lake
 from .manifest import MANIFEST, Manifest
 from .schema import TableSchema, all_schemas
+from .verify import Verifier
 
 log = logging.getLogger("vpr_analytics.sql")
 
@@ -150,6 +151,7 @@ class SparkEngine:
             self.spark.conf.set(key, value)
         self._oracle = _SchemaOracle()
         self._registered: set[str] = set()
+        self._verifier: Verifier | None = None
         self.refresh()
 
     # -- the lake -------------------------------------------------------------------------
@@ -173,8 +175,10 @@ class SparkEngine:
         return Manifest.parse(text, self._path(MANIFEST))
 
     def refresh(self) -> None:
-        """(Re)create one temp view per declared table over the lake's current snapshot."""
+        """(Re)create one temp view per declared table over the lake's current snapshot; on a
+        local lake, each table's files are verified against the manifest before a query names it."""
         manifest = self._manifest()
+        self._verifier = Verifier(self.root, manifest, list(all_schemas())) if isinstance(self.root, Path) else None
         for table in all_schemas().values():
             files = manifest.table_files(table.name)
             self._table_frame(table, files).createOrReplaceTempView(table.name)
@@ -212,6 +216,8 @@ class SparkEngine:
     def _run(self, what: str, text: str, params: dict[str, Any] | None, *, duckdb_text: str | None = None,
              transpile: bool = True) -> pa.Table:
         params = params or {}
+        if self._verifier is not None:
+            self._verifier.named_in(text)
         spark_text = to_spark(text) if transpile else text
         if not spark_text.strip():  # as Engine: an empty statement gives an empty table
             return pa.table({})

@@ -21,6 +21,7 @@ import contextlib
 import fcntl
 import os
 import shutil
+import stat
 import sys
 import time
 import uuid
@@ -139,8 +140,8 @@ class Lake:
         return Transaction(self, wait=wait)
 
     def data_files(self) -> list[str]:
-        """Every `.parquet` file in the declared tables' folders (relative paths; symlinked
-        folders are not entered)."""
+        """Every regular `.parquet` file in the declared tables' folders (relative paths;
+        symlinks, and what is not a regular file, are neither entered nor listed)."""
         out = []
         for table in all_schemas():
             folder = self.root / table
@@ -148,7 +149,8 @@ class Lake:
                 continue
             for dirpath, _, names in os.walk(folder):
                 rel_dir = os.path.relpath(dirpath, self.root)
-                out += [f"{rel_dir}/{n}" for n in names if n.endswith(".parquet")]
+                out += [f"{rel_dir}/{n}" for n in names
+                        if n.endswith(".parquet") and stat.S_ISREG(os.lstat(os.path.join(dirpath, n)).st_mode)]
         return sorted(out)
 
     def unlisted(self, manifest: Manifest) -> tuple[list[str], list[str]]:

@@ -53,7 +53,7 @@ def check_lake(lake: Lake, *, hashes: bool = True) -> list[Problem]:
             problems.append(Problem(rel, f"belongs to no declared table ({table})"))
             continue
         if not path.is_file():
-            problems.append(Problem(rel, "is missing"))
+            problems.append(Problem(rel, "is missing" if not path.exists() else "is not a regular file"))
             continue
         if hashes and file_sha256(path) != meta.get("sha256"):
             problems.append(Problem(rel, "content hash differs from the one recorded at commit"))

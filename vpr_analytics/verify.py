@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import stat
 from pathlib import Path
 
 from .errors import VprError
@@ -37,6 +38,8 @@ def verify_file(root: Path, rel: str, meta: dict) -> None:
         raise VprError(f"{path}: is missing; run `vpr lake check`") from None
     except OSError as exc:
         raise VprError(f"{path}: cannot be read ({exc.strerror or exc}); run `vpr lake check`") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise VprError(f"{path}: is not a regular file; run `vpr lake check`")
     key = (st.st_size, st.st_mtime_ns, st.st_ino, str(meta["sha256"]))
     if _VERIFIED.get(str(path)) == key:
         return

@@ -17,6 +17,7 @@ import pyarrow.parquet as pq
 
 from ..lake import Lake, partition_path
 from ..schema import schema
+from ..verify import verify_file
 
 SIDES = ("query", "ref")
 
@@ -39,11 +40,14 @@ class ImageFile:
 def read_cached(lake: Lake, dataset: str, technique: str, params_hash: str,
                 files: list[ImageFile]) -> dict[tuple[str, int], np.ndarray]:
     """(side, image_id) -> cached descriptor, for the files whose cache entry is still valid."""
-    folder = lake.root / partition_path(schema("descriptors"), {"dataset": dataset, "technique": technique})
-    parts = sorted(folder.glob("*.parquet")) if folder.is_dir() else []
+    folder = partition_path(schema("descriptors"), {"dataset": dataset, "technique": technique})
+    manifest = lake.manifest()  # the committed files only, each verified against its hash
+    parts = [rel for rel in manifest.table_files("descriptors") if Path(rel).parent == folder]
     if not parts:
         return {}
-    table = pa.concat_tables([pq.read_table(p) for p in parts])
+    for rel in parts:
+        verify_file(lake.root, rel, manifest.files[rel])
+    table = pa.concat_tables([pq.read_table(lake.root / rel) for rel in parts])
     table = table.filter(pc.equal(table["params_hash"], params_hash))
     if not table.num_rows:
         return {}
