@@ -115,7 +115,8 @@ def _check_id_ranges(lake: Lake) -> list[Problem]:
     from .engine import Engine
 
     out: list[Problem] = []
-    with Engine(lake.root) as eng:
+    # the files were just checked against their hashes (or the user chose --no-hashes)
+    with Engine(lake.root, verify=False) as eng:
         for table in ("ground_truth", "scores", "outcomes"):
             ref_col = "top1_ref_id" if table == "outcomes" else "ref_id"
             bad = eng.query(
