@@ -83,3 +83,18 @@ def _first_difference(a: str, b: str) -> str:
         if x != y:
             return f"  {x}\n  {y}"
     return "  (one output is longer)"
+
+
+def test_thread_count_option_and_variable(make_lake, monkeypatch):
+    import numpy as np
+    from lake_helpers import run
+
+    lake = make_lake("d", {"a": np.eye(3)}, [[0], [1], [2]])
+    query = ["sql", "--format", "csv", "SELECT current_setting('threads') AS t"]
+    monkeypatch.delenv("VPR_THREADS", raising=False)
+    assert run(["--lake", str(lake.root), "--threads", "1", *query])[1].splitlines() == ["t", "1"]
+    monkeypatch.setenv("VPR_THREADS", "2")
+    assert run(["--lake", str(lake.root), *query])[1].splitlines() == ["t", "2"]
+    monkeypatch.setenv("VPR_THREADS", "0")
+    code, _, err = run(["--lake", str(lake.root), *query])
+    assert code == 2 and "VPR_THREADS" in err
