@@ -49,13 +49,11 @@ class RecoverReport:
     quarantine: Path | None = None
 
 
-def _candidates(root: Path) -> tuple[list[tuple[str, Manifest]], int, bool]:
-    """Valid committed manifests, newest first; the highest version seen; whether
-    `_manifest.json` itself is damaged or missing."""
+def _candidates(root: Path) -> tuple[list[tuple[str, Manifest]], int]:
+    """Valid committed manifests, newest first, and the highest version seen."""
     out: list[tuple[str, Manifest]] = []
     highest = 0
     current, _ = diagnose(root / MANIFEST, root)
-    current_bad = current is None
     if current is not None:
         out.append((MANIFEST, current))
         highest = current.version
@@ -65,7 +63,7 @@ def _candidates(root: Path) -> tuple[list[tuple[str, Manifest]], int, bool]:
         if copy is not None and (current is None or copy.version != current.version):
             out.append((history_path(root, version).name, copy))
     out.sort(key=lambda c: -c[1].version)
-    return out, highest, current_bad
+    return out, highest
 
 
 def _file_schema_ok(spec: TableSchema, got: pa.Schema) -> bool:
@@ -118,7 +116,7 @@ def recover(lake: Lake) -> RecoverReport:
     if not lake.exists():
         raise VprError(f"no lake at {root}")
     with lake.lock():
-        candidates, highest, current_bad = _candidates(root)
+        candidates, highest = _candidates(root)
         base_name, base, missing = "no committed manifest (the files on disk alone)", Manifest(), []
         complete = [(n, m) for n, m in candidates if all((root / rel).is_file() for rel in m.files)]
         if complete:
@@ -151,8 +149,9 @@ def recover(lake: Lake) -> RecoverReport:
             group.append((rel, entry))
         restored = {rel: entry for group in chosen.values() for rel, entry in group}
         report.restored = sorted(restored)
-        if not current_bad and base_name == MANIFEST and not restored and not report.quarantined and not missing:
-            return report  # the manifest is intact; nothing to do
+        nothing_changes = not restored and not report.quarantined and not missing
+        if nothing_changes and (base_name == MANIFEST or not candidates and not (root / MANIFEST).exists()):
+            return report  # the manifest is intact, or the lake is empty: nothing to do
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         if (root / MANIFEST).exists():  # what it replaces is kept, damaged or not
             report.backup = root / f"_manifest.damaged-{stamp}.json"

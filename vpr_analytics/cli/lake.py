@@ -76,7 +76,9 @@ def recover_command(ctx: Context) -> None:
     _require_lake(ctx)
     report = recover(ctx.lake)
     if report.version is None:
-        click.echo(f"nothing to recover: {ctx.lake_root}/_manifest.json is intact ({report.kept} file(s))")
+        state = f"_manifest.json is intact ({report.kept} file(s))" if report.kept or (ctx.lake_root / "_manifest.json").exists() \
+            else "the lake is empty"
+        click.echo(f"nothing to recover: {state}")
     else:
         click.echo(f"recovered manifest version {report.version} from {report.base}: "
                    f"{report.kept} file(s) kept, {len(report.restored)} restored from disk")
