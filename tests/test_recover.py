@@ -151,3 +151,27 @@ def test_recover_reports_files_lost_from_disk(template, tmp_path):
     assert code == 1  # the state is back, less a file no copy of which exists
     assert f"LOST {gone}: listed by _manifest." in out
     assert gone not in lake.manifest().files and check_lake(lake) == []
+
+
+def test_of_one_partition_the_newest_transaction_wins(make_lake):
+    import os
+
+    import numpy as np
+
+    lake = make_lake("d", {"a": np.eye(3), "b": np.eye(3)}, [[0], [1], [2]])
+    root = lake.root
+    first = root / next(f for f in lake.manifest().table_files("scores") if "technique=a" in f)
+    folder = first.parent
+    later = folder / "part-29991231T235959-1-ffffffff-0.parquet"  # a later second, an older file time
+    latest = folder / "part-29991231T235959-2-00000000-0.parquet"  # the same second, a newer file time
+    for path, mtime in ((later, 1_000_000_000), (latest, 2_000_000_000)):
+        path.write_bytes(first.read_bytes())
+        os.utime(path, ns=(mtime * 10**9, mtime * 10**9))
+    _delete_all(root)
+    code, out, _ = run(["--lake", str(root), "lake", "recover"])
+    assert code == 0, out
+    listed = set(lake.manifest().files)
+    assert str(latest.relative_to(root)) in listed
+    assert not ({str(first.relative_to(root)), str(later.relative_to(root))} & listed)
+    assert f"NOT RESTORED {first.relative_to(root)}: a later transaction wrote the same partition" in out
+    assert check_lake(lake) == []

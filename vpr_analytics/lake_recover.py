@@ -105,9 +105,11 @@ def _restorable(root: Path, rel: str) -> tuple[dict | None, str]:
     return {"rows": rows, "bytes": path.stat().st_size, "sha256": file_sha256(path)}, ""
 
 
-def _order_key(root: Path, rel: str) -> tuple[str, int]:
-    """Newer transactions sort later: a transaction id starts with its time stamp."""
-    return (transaction_of(Path(rel).name) or "", (root / rel).stat().st_mtime_ns)
+def _order_key(root: Path, rel: str) -> tuple[str, int, str]:
+    """Newer transactions sort later: by the time stamp (to the second) that starts a
+    transaction id (it survives copies that reset file times), then by the file's time."""
+    txn = transaction_of(Path(rel).name) or ""
+    return (txn.split("-", 1)[0], (root / rel).stat().st_mtime_ns, txn)
 
 
 def recover(lake: Lake) -> RecoverReport:
