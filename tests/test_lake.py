@@ -173,8 +173,15 @@ def test_ad_hoc_sql_stays_inside_the_lake(make_lake, tmp_path):
     assert ok.exit_code == 0 and ok.output.splitlines() == ["n", "4"]
     refused = runner.invoke(cli, ["--lake", str(lake.root), "sql", f"COPY (SELECT 1) TO '{outside}'"])
     assert refused.exit_code != 0 and not outside.exists()
-    allowed = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--allow-external", f"COPY (SELECT 1 AS x) TO '{outside}'"])
-    assert allowed.exit_code == 0 and outside.exists()
+    # --allow-external widens what may be read, never what may be written
+    still = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--allow-external", f"COPY (SELECT 1 AS x) TO '{outside}'"])
+    assert still.exit_code != 0 and not outside.exists()
+    outside.write_text("x\n7\n")
+    inside_only = runner.invoke(cli, ["--lake", str(lake.root), "sql", f"SELECT x FROM read_csv('{outside}')"])
+    assert inside_only.exit_code != 0
+    read = runner.invoke(cli, ["--lake", str(lake.root), "sql", "--allow-external", "--format", "csv",
+                               f"SELECT x FROM read_csv('{outside}')"])
+    assert read.exit_code == 0 and read.output.splitlines() == ["x", "7"]
 
 
 def test_check_recomputes_outcomes_with_sql(make_lake):
@@ -193,4 +200,11 @@ def test_check_recomputes_outcomes_with_sql(make_lake):
     flipped = table.set_column(table.schema.get_field_index("correct"), "correct",
                                pa.array([not v for v in table.column("correct").to_pylist()]))
     pq.write_table(flipped, lake.root / victim)
+    from vpr_analytics.manifest import Manifest
+    from vpr_analytics.verify import file_sha256
+
+    raw = Manifest.parse((lake.root / "_manifest.json").read_bytes(), "manifest")
+    raw.files[victim] = {"rows": table.num_rows, "bytes": (lake.root / victim).stat().st_size,
+                         "sha256": file_sha256(lake.root / victim)}
+    raw.write(lake.root)  # the manifest (and its kept copy) in step with the tampered file
     assert [p.file for p in check_outcomes(lake)] == ["outcomes/dataset=d/technique=b"]
