@@ -26,3 +26,18 @@ def every_file(root: Path) -> dict[str, str]:
     """Every file under `root` (the lock and the manifest copies included) with its hash."""
     return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def rewrite_in_step(root: Path, rel: str, table) -> None:
+    """Replace the lake file `rel` by the Arrow `table` and record its new hash in the manifest
+    (and its kept copy), as if a writer had committed it: readers then accept the file."""
+    import pyarrow.parquet as pq
+
+    from vpr_analytics.manifest import Manifest
+    from vpr_analytics.verify import file_sha256
+
+    pq.write_table(table, root / rel)
+    manifest = Manifest.parse((root / "_manifest.json").read_bytes(), "manifest")
+    manifest.files[rel] = {"rows": table.num_rows, "bytes": (root / rel).stat().st_size,
+                           "sha256": file_sha256(root / rel)}
+    manifest.write(root)

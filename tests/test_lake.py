@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+from lake_helpers import rewrite_in_step
 
 from vpr_analytics.engine import Engine
 from vpr_analytics.errors import VprError
@@ -199,12 +200,5 @@ def test_check_recomputes_outcomes_with_sql(make_lake):
     table = pq.read_table(lake.root / victim)
     flipped = table.set_column(table.schema.get_field_index("correct"), "correct",
                                pa.array([not v for v in table.column("correct").to_pylist()]))
-    pq.write_table(flipped, lake.root / victim)
-    from vpr_analytics.manifest import Manifest
-    from vpr_analytics.verify import file_sha256
-
-    raw = Manifest.parse((lake.root / "_manifest.json").read_bytes(), "manifest")
-    raw.files[victim] = {"rows": table.num_rows, "bytes": (lake.root / victim).stat().st_size,
-                         "sha256": file_sha256(lake.root / victim)}
-    raw.write(lake.root)  # the manifest (and its kept copy) in step with the tampered file
+    rewrite_in_step(lake.root, victim, flipped)
     assert [p.file for p in check_outcomes(lake)] == ["outcomes/dataset=d/technique=b"]

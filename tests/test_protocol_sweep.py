@@ -14,6 +14,7 @@ from click.testing import CliRunner
 from conftest import NORDLAND, build_lake, require_shared
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lake_helpers import rewrite_in_step
 from reference import metrics as metrics_ref
 from reference import protocol as ref
 
@@ -250,7 +251,7 @@ def test_refuses_datasets_ingested_before_the_protocol_columns(tmp_path):
     manifest = Manifest.read(lake.root)
     (file,) = manifest.table_files("datasets")
     table = pq.read_table(lake.root / file)
-    pq.write_table(table.drop_columns(["gt_variant", "gt_tolerance", "gt_radius", "frame_aligned"]), lake.root / file)
+    rewrite_in_step(lake.root, file, table.drop_columns(["gt_variant", "gt_tolerance", "gt_radius", "frame_aligned"]))
     Path(lake.root / "lake.duckdb").unlink(missing_ok=True)
     with Engine(lake.root) as eng:
         with pytest.raises(VprError, match="was ingested before datasets recorded their GT protocol"):
