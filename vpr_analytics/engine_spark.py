@@ -16,7 +16,6 @@ imported only when a SparkEngine is made.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import re
@@ -34,9 +33,11 @@ import pyarrow as pa
 from . import sqlfiles
 from .engine import SqlError, _to_polars
 from .errors import VprError
-from .lake import MANIFEST, Manifest
+from .lake import Lake
+from .manifest import MANIFEST, Manifest
 from .schema import TableSchema, all_schemas
-from .views import derived_views
+from .verify import Verifier
+from .views import derived_views, with_derived
 
 log = logging.getLogger("vpr_analytics.sql")
 
@@ -151,6 +152,8 @@ class SparkEngine:
             self.spark.conf.set(key, value)
         self._oracle = _SchemaOracle()
         self._registered: set[str] = set()
+        self._verifier: Verifier | None = None
+        self._derived: dict[str, str] = {}
         self.refresh()
 
     # -- the lake -------------------------------------------------------------------------
@@ -158,9 +161,9 @@ class SparkEngine:
     def _path(self, relative: str) -> str:
         return f"{self.root}/{relative}" if isinstance(self.root, str) else str(self.root / relative)
 
-    def _manifest(self) -> Manifest | None:
+    def _manifest(self) -> Manifest:
         if isinstance(self.root, Path):
-            return Manifest.read(self.root) if (self.root / MANIFEST).exists() else None
+            return Lake(self.root).manifest()
         try:  # through Hadoop's FileSystem: Spark's readers skip files named _* as hidden
             context = self._base.sparkContext
             path = context._jvm.org.apache.hadoop.fs.Path(self._path(MANIFEST))
@@ -171,29 +174,24 @@ class SparkEngine:
                 stream.close()
         except Exception as exc:
             raise VprError(f"cannot read the lake's manifest {self._path(MANIFEST)}: {str(exc).splitlines()[0]}") from None
-        raw = json.loads(text)
-        return Manifest(raw.get("version", 0), raw.get("files", {}), raw.get("retired", {}), raw.get("committed_at", ""))
+        return Manifest.parse(text, self._path(MANIFEST))
 
     def refresh(self) -> None:
-        """(Re)create one temp view per declared table over the lake's current snapshot, then the
-        derived views of sql/views/ (transpiled as every statement is)."""
+        """(Re)create one temp view per declared table over the lake's current snapshot; on a
+        local lake, each table's files are verified against the manifest before a query names it."""
         manifest = self._manifest()
+        self._verifier = Verifier(self.root, manifest, list(all_schemas())) if isinstance(self.root, Path) else None
         for table in all_schemas().values():
-            files = manifest.table_files(table.name) if manifest is not None else self._glob(table)
+            files = manifest.table_files(table.name)
             self._table_frame(table, files).createOrReplaceTempView(table.name)
-        for name, text in derived_views():
+        self._derived = dict(derived_views())
+        for name, text in self._derived.items():
             spark_text = f"CREATE OR REPLACE TEMP VIEW `{name}` AS {to_spark(text)}"
             try:
                 self.spark.sql(spark_text)
             except Exception as exc:
                 first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
                 raise SqlError(f"creating view {name}", first, spark_text) from exc
-
-    def _glob(self, table: TableSchema) -> list[str]:
-        """Without a manifest (a writer's staging folder): the table's Parquet files on disk."""
-        if not isinstance(self.root, Path) or not (self.root / table.name).is_dir():
-            return []
-        return sorted(str(p.relative_to(self.root)) for p in (self.root / table.name).rglob("*.parquet"))
 
     def _table_frame(self, table: TableSchema, files: list[str]) -> Any:
         from pyspark.sql import functions as F
@@ -228,6 +226,8 @@ class SparkEngine:
     def _run(self, what: str, text: str, params: dict[str, Any] | None, *, duckdb_text: str | None = None,
              transpile: bool = True) -> pa.Table:
         params = params or {}
+        if self._verifier is not None:
+            self._verifier.named_in(with_derived(text, self._derived))
         spark_text = to_spark(text) if transpile else text
         if not spark_text.strip():  # as Engine: an empty statement gives an empty table
             return pa.table({})

@@ -37,13 +37,13 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
                           "Turn precomputed results, descriptors, images or the embedded sample into lake tables."),
     "fetch": LazyCommand((_M + "images",), "Download a registered dataset (resumable, checksum-verified) and unpack it safely."),
     "registry": LazyCommand((_M + "images",), "List the datasets `vpr ingest images` and `vpr fetch` know."),
-    "sql": LazyCommand((_M + "query",), "Run ad hoc SQL against views named after the lake's tables (scores, outcomes, ...)."),
+    "sql": LazyCommand((_M + "query",), "Run read-only SQL against views named after the lake's tables (scores, outcomes, ...)."),
     "datasets": LazyCommand((_M + "query",), "List the datasets in the lake with their names, sizes, GT protocol and techniques."),
     "metrics": LazyCommand((_M + "metrics",),
                            "Accuracy, R@5/10/20, AUC-PR, PR0, RP100, EP, F1max and mAP, one row per technique."),
     "pr-curve": LazyCommand((_M + "metrics",),
                             "The PR curve's points (threshold ascending, the final point recall 0, precision 1 last)."),
-    "lake": LazyCommand((_M + "lake",), "Check the lake's integrity or repair it after a crash."),
+    "lake": LazyCommand((_M + "lake",), "Check the lake's integrity, repair it after a crash, or recover a damaged manifest."),
     "complementarity": LazyCommand((_M + "complementarity",), "Every ordered pair (primary A, secondary B): 2x2 counts, "
                                    "C_BA = T/(T+F), MAPE, Jaccard overlap."),
     "oracle": LazyCommand((_M + "complementarity",),
@@ -123,14 +123,18 @@ class LazyGroup(click.Group):
               help="Query engine: DuckDB on this machine, or Apache Spark (the `spark` extra and Java 17).")
 @click.option("--spark-master", default="local[2]", show_default=True,
               help="Spark master for --engine spark: local[N], spark://HOST:7077, yarn, k8s://...")
+@click.option("--threads", type=click.IntRange(min=1), default=None, envvar="VPR_THREADS", show_envvar=True,
+              help="DuckDB threads (default: DuckDB's choice, all cores). Results are identical for any count.")
 @click.version_option(__version__, prog_name="vpr")
 @click.pass_context
 def cli(click_ctx: click.Context, lake: Path | None, debug: bool, no_wait: bool, engine_name: str,
-        spark_master: str) -> None:
+        spark_master: str, threads: int | None) -> None:
     """Analytics for ensembles of Visual Place Recognition techniques."""
     from ..lake import default_root
     from .common import Context
 
+    if threads is not None:  # every engine of this process (pipeline steps included) uses it
+        os.environ["VPR_THREADS"] = str(threads)
     if debug:
         logging.basicConfig(level=logging.DEBUG, format="%(name)s: %(message)s")
     click_ctx.obj = Context(lake_root=lake if lake is not None else default_root(), debug=debug, no_wait=no_wait,
