@@ -20,11 +20,12 @@ from reference.complementarity import holm
 from scipy.stats import binomtest
 from test_complementarity import one_hot
 
-from vpr_analytics.analytics.leaderboard import COLUMNS, best_per_family, best_reference, leaderboard
+from vpr_analytics.analytics.leaderboard import COLUMNS, best_reference, leaderboard
 from vpr_analytics.cli.main import cli
 from vpr_analytics.engine import Engine
 from vpr_analytics.errors import VprError
 from vpr_analytics.lake import Lake, Manifest, tables_with_dataset
+from vpr_analytics.report.sections.findings import best_per_family
 from vpr_analytics.schema import schema
 
 
@@ -180,7 +181,7 @@ DATASETS = ["spedtest", "corridor"]
 @pytest.fixture(scope="module")
 def analysed(real_lake, tmp_path_factory) -> Lake:
     """A copy of the real lake with every analysis of the pipeline run on both datasets."""
-    from vpr_analytics.cli.pipeline import run_analyses
+    from vpr_analytics.pipeline import run_analyses
 
     target = tmp_path_factory.mktemp("leaderboard-real") / "lake"
     shutil.copytree(real_lake.root, target, ignore=shutil.ignore_patterns(".lock"))

@@ -19,8 +19,9 @@ from reference import metrics as metrics_ref
 from reference import protocol as ref
 
 from vpr_analytics.analytics.metrics import technique_metrics
-from vpr_analytics.analytics.protocol import describe_protocol, parse_sweep, protocol_sweep
+from vpr_analytics.analytics.protocol import parse_sweep, protocol_sweep
 from vpr_analytics.cli.main import cli
+from vpr_analytics.display import describe_protocol
 from vpr_analytics.engine import Engine
 from vpr_analytics.errors import VprError
 from vpr_analytics.ingest.core import TechniqueMatrix, ingest
@@ -175,7 +176,7 @@ def test_cli_table_report_and_pipeline(tmp_path, make_lake):
 
 
 def test_pipeline_runs_the_supported_sweeps(tmp_path):
-    from vpr_analytics.cli.pipeline import analysis_steps
+    from vpr_analytics.pipeline import analysis_steps
 
     rng = np.random.default_rng(1)
     sims = {"a": rng.normal(size=(8, 8)), "b": rng.normal(size=(8, 8))}

@@ -16,15 +16,16 @@ from click.testing import CliRunner
 
 from tests.conftest import build_lake
 from vpr_analytics.cli.main import cli
-from vpr_analytics.cli.pipeline import run_analyses
 from vpr_analytics.engine import Engine
 from vpr_analytics.errors import VprError
 from vpr_analytics.ingest.positions import Positions, positions_table
 from vpr_analytics.lake import Lake
+from vpr_analytics.pipeline import run_analyses
 from vpr_analytics.report import charts, marks, radar
 from vpr_analytics.report.build import build_chart, build_sections, chart_names, registry, write_report
 from vpr_analytics.report.data import ReportData
 from vpr_analytics.report.render import to_vega
+from vpr_analytics.runs.pairs import run_bounds
 
 # the eight thesis techniques, so the default SwitchFuse units resolve on the synthetic data
 TECHS = ["alexnet_vpr", "amosnet", "calc", "cohog", "hog", "hybridnet", "netvlad", "regionvlad"]
@@ -54,6 +55,8 @@ def analysed(tmp_path_factory) -> Lake:
             tx.write("positions", positions_table(ds, line, Positions("ref", line.x, line.y, None, "test")))
         skipped = run_analyses(root, ds)
         assert skipped == [], skipped
+    with Engine(root) as engine:  # the one analysis over both datasets: the bounds of C_BA
+        run_bounds(engine, Lake(root), ["alpha", "beta"])
     return Lake(root)
 
 
@@ -106,9 +109,13 @@ def test_sections_follow_the_inputs(tmp_path: Path) -> None:
         with Engine(lake.root) as engine:
             return [s.id for s in build_sections(ReportData(engine, lake, ["alpha"]))]
 
-    # only outcomes, no result table yet: the findings (the best single technique) and the techniques
-    assert sections() == ["findings", "techniques"]
+    # only outcomes, no result table yet: nothing to show (the report reads only stored results)
+    assert sections() == []
     runner = CliRunner()
+    assert runner.invoke(cli, ["--lake", str(lake.root), "metrics", "--dataset", "alpha"]).exit_code == 0
+    assert sections() == ["techniques"]
+    assert runner.invoke(cli, ["--lake", str(lake.root), "leaderboard", "--dataset", "alpha"]).exit_code == 0
+    assert sections() == ["findings", "techniques"]
     assert runner.invoke(cli, ["--lake", str(lake.root), "complementarity", "--dataset", "alpha"]).exit_code == 0
     assert sections() == ["findings", "techniques", "complementarity"]
     result = runner.invoke(cli, ["--lake", str(lake.root), "switchhit", "--dataset", "alpha",

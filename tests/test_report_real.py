@@ -15,9 +15,9 @@ from polars.testing import assert_frame_equal
 from tests.conftest import VPRBENCH, require_shared
 from vpr_analytics.analytics import metrics
 from vpr_analytics.cli.main import cli
-from vpr_analytics.cli.pipeline import run_analyses
 from vpr_analytics.engine import Engine
 from vpr_analytics.lake import Lake, tables_with_dataset
+from vpr_analytics.pipeline import run_analyses
 from vpr_analytics.report.build import build_sections, write_report
 from vpr_analytics.report.data import ReportData
 from vpr_analytics.report.items import TableItem

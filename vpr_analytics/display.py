@@ -36,3 +36,18 @@ def format_value(value: Any, *, missing: str = "null", separator: str = ";", max
         return separator.join(format_value(v, missing=missing, separator=separator) for v in value)
     text = str(value)
     return text if max_chars is None or len(text) <= max_chars else text[: max_chars - 1] + "…"
+
+
+def describe_protocol(row: dict[str, Any]) -> str:
+    """One line: how the dataset's GT was built (for `vpr datasets` readers and the report header)."""
+    parts = [str(row.get("gt_kind") or "GT")]
+    variant = row.get("gt_variant")
+    if variant:
+        parts.append("GThard, GTsoft masked" if variant == "soft_mask" else "hard")
+    if row.get("gt_tolerance") is not None:
+        parts.append(f"same index +-{row['gt_tolerance']}")
+    if row.get("gt_radius") is not None:
+        parts.append(f"radius {row['gt_radius']:g} m")
+    if row.get("frame_aligned"):
+        parts.append("frame-aligned")
+    return ", ".join(parts)

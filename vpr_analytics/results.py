@@ -13,6 +13,11 @@ from .schema import schema
 Result = tuple[str, pl.DataFrame | pa.Table, dict[str, str]]  # (table, data, partition)
 
 
+def technique_curves_run(recall_base: str) -> str:
+    """The `run` of the techniques' PR curves in pr_curves (written by `vpr metrics`)."""
+    return f"metrics-{recall_base}"
+
+
 def write_result(lake: Lake, table: str, data: pl.DataFrame | pa.Table, *, wait: bool = True, **partition: str) -> None:
     """Replace partition `partition` (e.g. dataset="spedtest", run="...") of result table `table`.
 

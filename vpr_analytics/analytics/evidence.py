@@ -18,16 +18,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
+from ..settings.analyses import EVIDENCES, EvidenceSettings, FoldSettings
 from .folds import fold_frame
 
-LIKELIHOODS = ("bayes", "thesis")
-CALIBRATIONS = ("minmax", "raw")
-EVIDENCES = ("top1", "margin")
+EvidenceConfig = EvidenceSettings  # the docs/methods.md §3 settings, declared in vpr_analytics/settings/
 WHOLE_MODEL = -1  # the model trained on every query (no cross-validation)
 
 BIN_COLUMNS = [
@@ -35,26 +33,6 @@ BIN_COLUMNS = [
     "prior_match", "likelihood_match", "likelihood_mismatch", "posterior_match", "bayes_factor",
     "log2_bayes_factor", "value_min", "value_max",
 ]
-
-
-@dataclass(frozen=True)
-class EvidenceConfig:
-    """The docs/methods.md §3 settings: bins B, likelihood variant, smoothing alpha, calibration, evidence."""
-
-    bins: int = 10
-    likelihood: str = "bayes"
-    alpha: float = 1.0
-    calibration: str = "minmax"
-    evidence: str = "top1"
-
-    def validate(self) -> None:
-        if isinstance(self.bins, bool) or not isinstance(self.bins, int | np.integer) or self.bins < 1:
-            raise VprError(f"--bins must be a whole number >= 1, got {self.bins!r}")
-        _choice("--likelihood", self.likelihood, LIKELIHOODS)
-        _choice("--calibration", self.calibration, CALIBRATIONS)
-        _choice("--evidence", self.evidence, EVIDENCES)
-        if not (isinstance(self.alpha, int | float) and math.isfinite(self.alpha) and self.alpha >= 0):
-            raise VprError(f"--alpha must be a finite number >= 0, got {self.alpha!r}")
 
 
 def _choice(flag: str, value: str, allowed: tuple[str, ...]) -> None:
@@ -153,8 +131,8 @@ def fit_evidence(engine: Engine, dataset: str, techniques: list[str], config: Ev
 
 
 def evidence_table(engine: Engine, dataset: str, technique: str, config: EvidenceConfig,
-                   folds: int | None = None, fold: int | None = None, fold_order: str = "contiguous",
-                   seed: int = 0) -> pl.DataFrame:
+                   folds: int | None = None, fold: int | None = None, fold_order: str = FoldSettings.fold_order,
+                   seed: int = FoldSettings.seed) -> pl.DataFrame:
     """The per-bin table of one technique (columns BIN_COLUMNS): trained on the whole dataset,
     or with `folds` = k on every fold but `fold` (all k models when `fold` is None)."""
     training = test = None

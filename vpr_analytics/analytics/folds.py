@@ -6,11 +6,12 @@ import numpy as np
 import polars as pl
 
 from ..errors import VprError
+from ..settings.analyses import FOLD_ORDERS as FOLD_ORDERS
+from ..settings.analyses import FoldSettings
 
-FOLD_ORDERS = ("contiguous", "interleaved", "random")
 
-
-def assign_folds(query_ids: np.ndarray | list[int], k: int, order: str = "contiguous", seed: int = 0) -> np.ndarray:
+def assign_folds(query_ids: np.ndarray | list[int], k: int, order: str = FoldSettings.fold_order,
+                 seed: int = FoldSettings.seed) -> np.ndarray:
     """The fold (0..k-1) of each query id, aligned with `query_ids`.
 
     contiguous: `numpy.array_split` of the ids in ascending order; interleaved: position in
@@ -36,7 +37,8 @@ def assign_folds(query_ids: np.ndarray | list[int], k: int, order: str = "contig
     return folds[position]
 
 
-def fold_frame(query_ids: np.ndarray | list[int], k: int, order: str = "contiguous", seed: int = 0) -> pl.DataFrame:
+def fold_frame(query_ids: np.ndarray | list[int], k: int, order: str = FoldSettings.fold_order,
+               seed: int = FoldSettings.seed) -> pl.DataFrame:
     """A (query_id, fold) frame, ready to join or register with the engine."""
     ids = np.asarray(query_ids)
     return pl.DataFrame({"query_id": ids.astype(np.int32), "fold": assign_folds(ids, k, order, seed)})

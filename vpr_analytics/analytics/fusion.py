@@ -31,6 +31,7 @@ from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from ..schema import schema
+from ..settings.analyses import MpfSettings
 from .catalog import dataset_query_ids, dataset_techniques
 
 EPS = 0.001
@@ -104,7 +105,7 @@ def exactness_note(fused: pl.DataFrame, system: str = "fusion") -> str | None:
 
 
 def mpf_choice(engine: Engine, dataset: str, candidates: list[str], folds: pl.DataFrame, *,
-               size: int = 3) -> pl.DataFrame:
+               size: int = MpfSettings.mpf_size) -> pl.DataFrame:
     """Per held-out fold, the `size` candidates with the best training-fold accuracy.
 
     `folds` is a (query_id, fold) frame (see analytics.folds.fold_frame). Returns fold,
@@ -128,7 +129,7 @@ def mpf_selection(folds: pl.DataFrame, choice: pl.DataFrame) -> pl.DataFrame:
 
 
 def mpf(engine: Engine, dataset: str, candidates: list[str], folds: pl.DataFrame, *,
-        size: int = 3, eps: float = EPS) -> tuple[pl.DataFrame, pl.DataFrame]:
+        size: int = MpfSettings.mpf_size, eps: float = EPS) -> tuple[pl.DataFrame, pl.DataFrame]:
     """The MPF baseline: (per-query fused result, per-fold choice)."""
     choice = mpf_choice(engine, dataset, candidates, folds, size=size)
     return fuse_selection(engine, dataset, mpf_selection(folds, choice), eps=eps), choice

@@ -86,18 +86,3 @@ def leaderboard(engine: Engine, dataset: str, *, latest: bool = False,
 
 def _is_reference(ref: Reference) -> pl.Expr:
     return (pl.col("family") == TECHNIQUE) & (pl.col("system") == ref.technique)
-
-
-def family_order(families: Sequence[str]) -> list[str]:
-    """Ensemble families in display order: ENSEMBLE_FAMILIES first, any other after, by name."""
-    present = [f for f in dict.fromkeys(families) if f != TECHNIQUE]
-    return [f for f in ENSEMBLE_FAMILIES if f in present] + sorted(f for f in present if f not in ENSEMBLE_FAMILIES)
-
-
-def best_per_family(board: pl.DataFrame) -> pl.DataFrame:
-    """The first (best) row of each ensemble family of a sorted leaderboard, families in display order."""
-    families = family_order(board["family"].to_list())
-    firsts = board.filter(pl.col("family") != TECHNIQUE).group_by("family", maintain_order=True).first()
-    order = pl.DataFrame({"family": families, "_order": list(range(len(families)))},
-                         schema={"family": pl.String, "_order": pl.Int64})
-    return firsts.join(order, on="family").sort("_order").drop("_order").select(board.columns)

@@ -21,8 +21,9 @@ import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
+from ..settings.analyses import RECALL_BASES as RECALL_BASES
+from ..settings.analyses import MetricsSettings
 
-RECALL_BASES = ("all", "queries")
 DEFAULT_NS = (1, 5, 10, 20)
 OUTCOME_VIEW = "scored_outcomes"
 CURVE_VIEW = "system_pr_curve"
@@ -108,7 +109,7 @@ def _register_curve(engine: Engine, outcomes: pl.DataFrame, recall_base: str, n_
     return curve
 
 
-def pr_curve_points(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str = "all",
+def pr_curve_points(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str = MetricsSettings.recall_base,
                     n_with_gt: int | None = None) -> pl.DataFrame:
     """The PR curve of each system: columns system, threshold, precision, recall.
 
@@ -120,7 +121,7 @@ def pr_curve_points(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str 
     return undefined_to_nan(curve, "system", ["recall"], context="on the PR curve")
 
 
-def system_metrics(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str = "all",
+def system_metrics(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str = MetricsSettings.recall_base,
                    n_with_gt: int | None = None) -> pl.DataFrame:
     """Accuracy and the PR metrics of docs/methods.md §1, one row per system (sorted by system).
 
@@ -190,7 +191,7 @@ def warn_map_bounds(maps: pl.DataFrame, dataset: str) -> None:
 
 
 def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | None = None,
-                      recall_base: str = "all", ns: Sequence[int] = DEFAULT_NS) -> pl.DataFrame:
+                      recall_base: str = MetricsSettings.recall_base, ns: Sequence[int] = DEFAULT_NS) -> pl.DataFrame:
     """One row per technique of `dataset` (sorted): the metrics of docs/methods.md §1.
 
     Columns technique, n_queries, accuracy, then r_at_N for each N in `ns` other than 1

@@ -17,9 +17,10 @@ import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
+from ..settings.analyses import MAX_EXHAUSTIVE as MAX_EXHAUSTIVE
+from ..settings.analyses import ORACLE_METHODS, OracleSettings
 
-MAX_EXHAUSTIVE = 5000
-METHODS = ("auto", "exhaustive", "greedy")
+METHODS = ORACLE_METHODS
 COLUMNS = ["rank", "techniques", "size", "n_correct", "n_queries", "oracle_accuracy", "marginal_gains", "method"]
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.int64)
 
@@ -93,7 +94,7 @@ def _greedy(packed: np.ndarray, k: int, top: int) -> list[tuple[int, ...]]:
 
 
 def best_subsets(
-    matrix: np.ndarray, names: list[str], k: int, *, top: int = 1, method: str = "auto",
+    matrix: np.ndarray, names: list[str], k: int, *, top: int = OracleSettings.top, method: str = OracleSettings.method,
     max_exhaustive: int = MAX_EXHAUSTIVE,
 ) -> pl.DataFrame:
     """The `top` best subsets of size `k` of the columns of the boolean Q x n `matrix`.
@@ -138,8 +139,8 @@ def best_subsets(
 
 
 def oracle_subsets(
-    engine: Engine, dataset: str, k: int, *, top: int = 1, techniques: list[str] | None = None,
-    method: str = "auto", max_exhaustive: int = MAX_EXHAUSTIVE,
+    engine: Engine, dataset: str, k: int, *, top: int = OracleSettings.top, techniques: list[str] | None = None,
+    method: str = OracleSettings.method, max_exhaustive: int = MAX_EXHAUSTIVE,
 ) -> pl.DataFrame:
     """Best k-way oracle subsets of a dataset's techniques (see `best_subsets`)."""
     matrix, names = outcome_matrix(engine, dataset, techniques)

@@ -121,18 +121,3 @@ def protocol_sweep(engine: Engine, dataset: str, protocol: str, values: Sequence
     if frame.is_empty():
         raise VprError(f"no stored scores for dataset {dataset!r} (ingest it first)")
     return frame.select(SWEEP_COLUMNS).sort("technique", "value")
-
-
-def describe_protocol(row: dict[str, Any]) -> str:
-    """One line: how the dataset's GT was built (for `vpr datasets` readers and the report header)."""
-    parts = [str(row.get("gt_kind") or "GT")]
-    variant = row.get("gt_variant")
-    if variant:
-        parts.append("GThard, GTsoft masked" if variant == "soft_mask" else "hard")
-    if row.get("gt_tolerance") is not None:
-        parts.append(f"same index +-{row['gt_tolerance']}")
-    if row.get("gt_radius") is not None:
-        parts.append(f"radius {row['gt_radius']:g} m")
-    if row.get("frame_aligned"):
-        parts.append("frame-aligned")
-    return ", ".join(parts)

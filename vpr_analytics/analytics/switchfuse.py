@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 
@@ -18,7 +19,9 @@ import polars as pl
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
+from ..results import Result, write_results
 from ..schema import schema
+from ..settings.analyses import MpfSettings
 from . import catalog, fusion
 from .folds import fold_frame
 from .metrics import system_metrics
@@ -89,7 +92,7 @@ def _alone(engine: Engine, dataset: str, techniques: list[str]) -> pl.DataFrame:
 
 
 def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHitConfig, *,
-               mpf_size: int = 3, eps: float = fusion.EPS, source: str = "units file") -> SwitchFuseResult:
+               mpf_size: int = MpfSettings.mpf_size, eps: float = fusion.EPS, source: str = "units file") -> SwitchFuseResult:
     """Run SwitchFuse and its comparisons on `dataset` (see the module docstring)."""
     units, notes = resolve_units(units, catalog.dataset_techniques(engine, dataset), source)
     query_ids = catalog.dataset_query_ids(engine, dataset)
@@ -173,16 +176,13 @@ def result_tables(result: SwitchFuseResult) -> dict[str, pl.DataFrame]:
     }
 
 
-def write_switchfuse(lake: Lake, result: SwitchFuseResult, *, wait: bool = True) -> None:
-    """Replace the dataset's partition of every SwitchFuse result table, in one transaction."""
+def write_switchfuse(lake: Lake, result: SwitchFuseResult, *, wait: bool = True,
+                     extra: Sequence[Result] = ()) -> None:
+    """Replace the dataset's partition of every SwitchFuse result table, and the `extra` result
+    partitions (what else the run stores), in one transaction."""
     tables = result_tables(result)
-    for name in tables:
-        if schema(name).kind != "result":
-            raise VprError(f"table {name} is not a result table")
-    with lake.transaction(wait=wait) as tx:
-        for name, frame in tables.items():
-            tx.replace(name, dataset=result.dataset)
-            tx.write(name, frame.select(schema(name).column_names), origin=f"switchfuse {result.dataset}")
+    write_results(lake, [*((name, frame.select(schema(name).column_names), {"dataset": result.dataset})
+                           for name, frame in tables.items()), *extra], wait=wait)
 
 
 COMPARE_COLUMNS = ["first", "second", "n_first_only", "n_second_only", "z", "p", "p_holm", "significant",

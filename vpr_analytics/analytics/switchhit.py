@@ -14,58 +14,23 @@ every run (a run is one ordered technique list), so many combinations are decide
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
-from .evidence import EvidenceConfig, cross_validation_split, evidence_values, fit_evidence, safe_ratio
-from .folds import FOLD_ORDERS, fold_frame
+from ..settings.analyses import ORDERS as ORDERS
+from ..settings.analyses import RANKINGS as RANKINGS
+from ..settings.analyses import REFERENCES as REFERENCES
+from ..settings.analyses import SwitchHitSettings
+from .evidence import cross_validation_split, evidence_values, fit_evidence, safe_ratio
+from .folds import fold_frame
 
-RANKINGS = ("query", "dataset")
-REFERENCES = ("primary", "current")
-ORDERS = ("complementarity", "sequential")
+SwitchHitConfig = SwitchHitSettings  # every docs/methods.md §3-4 setting, declared in vpr_analytics/settings/
 DECISION_COLUMNS = ["query_id", "fold", "path", "n_switches", "chosen", "top1_ref_id", "posterior", "correct",
                     "techniques_run"]
-
-
-@dataclass
-class SwitchHitConfig:
-    """Every docs/methods.md §3-4 setting of SwitchHit, defaults as docs/methods.md states them."""
-
-    threshold: float = 0.5
-    folds: int = 4
-    fold_order: str = "contiguous"
-    seed: int = 0
-    bins: int = 10
-    likelihood: str = "bayes"
-    alpha: float = 1.0
-    calibration: str = "minmax"
-    evidence: str = "top1"
-    ranking: str = "query"
-    reference: str = "primary"
-    order: str = "complementarity"
-
-    def evidence_config(self) -> EvidenceConfig:
-        return EvidenceConfig(bins=self.bins, likelihood=self.likelihood, alpha=self.alpha,
-                              calibration=self.calibration, evidence=self.evidence)
-
-    def validate(self) -> None:
-        theta = self.threshold
-        if not (isinstance(theta, int | float) and math.isfinite(theta) and 0.0 <= theta <= 1.0):
-            raise VprError(f"--threshold must be in [0, 1], got {theta!r}")
-        if self.fold_order not in FOLD_ORDERS:
-            raise VprError(f"--fold-order must be one of {', '.join(FOLD_ORDERS)}, got {self.fold_order!r}")
-        for flag, value, allowed in (("--ranking", self.ranking, RANKINGS), ("--reference", self.reference, REFERENCES),
-                                     ("order", self.order, ORDERS)):
-            if value not in allowed:
-                raise VprError(f"{flag} must be one of {', '.join(allowed)}, got {value!r}")
-        self.evidence_config().validate()
-
-    def as_dict(self) -> dict[str, object]:
-        return asdict(self)
 
 
 @dataclass

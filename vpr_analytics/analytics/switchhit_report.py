@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+from collections.abc import Sequence
 from datetime import UTC, datetime
 
 import polars as pl
@@ -13,7 +14,7 @@ import polars as pl
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
-from ..results import write_results
+from ..results import Result, write_results
 from .significance import reference_counts, with_significance, with_wilson
 from .switchhit import SwitchHitConfig, check_techniques, decide, prepare, runs_frame
 
@@ -54,7 +55,7 @@ def switchhit_comparison(engine: Engine, decisions: pl.DataFrame, members: pl.Da
     `with_metrics` AUC-PR/EP (members with their top-1 score, SwitchHit with its posterior as
     score), and McNemar (first = switchhit, second = the member; the members are one Holm
     family); plus the one-line verdict of `verdict`."""
-    long = _scored(decisions, members)
+    long = scored_outcomes(decisions, members)
     n = decisions.height
     if with_metrics:
         from .metrics import system_metrics
@@ -76,7 +77,7 @@ def switchhit_comparison(engine: Engine, decisions: pl.DataFrame, members: pl.Da
     return table, verdict(table, techniques)
 
 
-def _scored(decisions: pl.DataFrame, members: pl.DataFrame) -> pl.DataFrame:
+def scored_outcomes(decisions: pl.DataFrame, members: pl.DataFrame) -> pl.DataFrame:
     """(system, query_id, correct, score): members with their top-1 score, SwitchHit with its posterior."""
     sh = decisions.select(pl.lit(SYSTEM).alias("system"), "query_id", "correct", pl.col("posterior").alias("score"))
     return pl.concat([members.select(sh.columns).with_columns(pl.col("query_id").cast(sh["query_id"].dtype)), sh])
@@ -86,7 +87,7 @@ def switchhit_pr_curve(engine: Engine, decisions: pl.DataFrame, members: pl.Data
     """PR curve points (docs/methods.md §1) of SwitchHit (posterior as score) and of each member."""
     from .metrics import pr_curve_points
 
-    return pr_curve_points(engine, _scored(decisions, members))
+    return pr_curve_points(engine, scored_outcomes(decisions, members))
 
 
 def verdict(table: pl.DataFrame, techniques: list[str]) -> str:
@@ -174,8 +175,9 @@ def run_id(techniques: list[str], config: SwitchHitConfig, prefix: str | None = 
 
 
 def save_decisions(lake: Lake, dataset: str, decisions: pl.DataFrame, techniques: list[str],
-                   config: SwitchHitConfig, *, run: str, wait: bool = True) -> None:
-    """Write decisions (with a `combination` column, or one run's) and the run's settings."""
+                   config: SwitchHitConfig, *, run: str, wait: bool = True, extra: Sequence[Result] = ()) -> None:
+    """Write decisions (with a `combination` column, or one run's) and the run's settings, and
+    the `extra` result partitions (what else the run stores), in one transaction."""
     if "combination" not in decisions.columns:
         decisions = decisions.with_columns(pl.lit("+".join(techniques)).alias("combination"))
     rows = decisions.with_columns(pl.lit(dataset).alias("dataset"), pl.lit(run).alias("run"))
@@ -188,4 +190,5 @@ def save_decisions(lake: Lake, dataset: str, decisions: pl.DataFrame, techniques
             "dataset", "run", "combination", "query_id", "fold", "path", "n_switches", "chosen", "top1_ref_id",
             "posterior", "correct", "techniques_run"), keys),
         ("switchhit_runs", meta, keys),
+        *extra,
     ], wait=wait)

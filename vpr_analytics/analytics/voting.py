@@ -13,7 +13,6 @@ import hashlib
 import json
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
 from datetime import UTC, datetime
 
 import polars as pl
@@ -21,27 +20,20 @@ import polars as pl
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
+from ..results import Result
 from ..schema import schema
+from ..settings.analyses import MpfSettings, VoteSettings
 from .catalog import dataset_techniques
+
+VoteConfig = VoteSettings  # ballot depth and folds (docs/methods.md §6), declared in vpr_analytics/settings/
 
 THESIS_SCHEMES = ("plurality", "borda", "condorcet", "contingent", "irv")
 EXTRA_SCHEMES = ("weighted_plurality", "weighted_borda", "adaptive")
 ALL_SCHEMES = THESIS_SCHEMES + EXTRA_SCHEMES
-DEFAULT_TOP_K = 10
 WINNER_COLUMNS = ["query_id", "winner_ref_id", "summed_confidence", "has_condorcet_winner"]
 DECISION_COLUMNS = ["query_id", "scheme", "winner_ref_id", "score", "correct"]
 BALLOTS_VIEW, CANDIDATES_VIEW, IRV_VIEW, WEIGHTS_VIEW = "vote_ballots", "vote_candidates", "vote_irv", "vote_weights"
 MPF = "mpf"  # the name of the MPF reference in vote_significance
-
-
-@dataclass(frozen=True)
-class VoteConfig:
-    """Ballot depth and the cross-validation behind the weighted and adaptive schemes."""
-
-    top_k: int = DEFAULT_TOP_K
-    folds: int = 4
-    fold_order: str = "contiguous"
-    seed: int = 0
 
 
 def parse_schemes(text: str | Sequence[str]) -> list[str]:
@@ -167,7 +159,7 @@ def with_outcome(winners: pl.DataFrame, gt: pl.DataFrame, scheme: str, n_voters:
 
 
 def vote_decisions(engine: Engine, dataset: str, techniques: Sequence[str], schemes: Sequence[str],
-                   config: VoteConfig = VoteConfig()) -> pl.DataFrame:
+                   config: VoteConfig = VoteSettings()) -> pl.DataFrame:
     """One row per (scheme, query): query_id, scheme, winner_ref_id, score, correct, has_condorcet_winner.
 
     Rows follow `schemes`, then query id. `has_condorcet_winner` is null except for condorcet.
@@ -219,10 +211,10 @@ def vote_summary(engine: Engine, decisions: pl.DataFrame, *, n_voters: int, top_
 
 
 def vote_significance(engine: Engine, decisions: pl.DataFrame, dataset: str | None = None,
-                      voters: Sequence[str] | None = None, config: VoteConfig = VoteConfig()) -> pl.DataFrame:
+                      voters: Sequence[str] | None = None, config: VoteConfig = VoteSettings()) -> pl.DataFrame:
     """McNemar (docs/methods.md §7) for every pair of schemes once (first = the better) and, given
     the dataset and voters, each scheme against the dataset's best single technique and against
-    MPF over the voters (the `min(3, voters)` with the best training-fold accuracy fused, folds of
+    MPF over the voters (the `min(mpf_size, voters)` with the best training-fold accuracy fused, folds of
     `config`; left out when there are fewer queries than folds); all rows are one Holm family.
     Columns PAIR_COLUMNS of `significance`."""
     from .significance import comparison_family
@@ -244,7 +236,7 @@ def vote_significance(engine: Engine, decisions: pl.DataFrame, dataset: str | No
         pool = list(voters) if voters else dataset_techniques(engine, dataset)
         if decisions["query_id"].n_unique() >= config.folds:  # MPF needs its training folds
             folds = query_folds(decisions["query_id"], config)
-            fused, _ = fusion.mpf(engine, dataset, pool, folds, size=min(3, len(pool)))
+            fused, _ = fusion.mpf(engine, dataset, pool, folds, size=min(MpfSettings.mpf_size, len(pool)))
             long = pl.concat([long, fused.select(pl.lit(MPF).alias("system"), "query_id", "correct")],
                              how="vertical_relaxed")
             references.append(MPF)
@@ -260,9 +252,10 @@ def run_id(voters: Sequence[str], config: VoteConfig) -> str:
 
 
 def write_vote(lake: Lake, dataset: str, voters: Sequence[str], config: VoteConfig, summary: pl.DataFrame,
-               decisions: pl.DataFrame, *, wait: bool = True) -> str:
+               decisions: pl.DataFrame, *, wait: bool = True, extra: Sequence[Result] = ()) -> str:
     """Store the summary and decisions in vote_summary / vote_decisions (result tables), replacing
-    the partitions (dataset, run, scheme) of the schemes given, both tables in one transaction."""
+    the partitions (dataset, run, scheme) of the schemes given, both tables and the `extra`
+    result partitions (what else the run stores) in one transaction."""
     run = run_id(voters, config)
     keys = [pl.lit(dataset).alias("dataset"), pl.lit(run).alias("run")]
     rows = summary.with_columns(*keys, pl.lit(list(voters), pl.List(pl.String)).alias("techniques"),
@@ -278,4 +271,9 @@ def write_vote(lake: Lake, dataset: str, voters: Sequence[str], config: VoteConf
                 tx.replace(table, dataset=dataset, run=run, scheme=scheme)
         tx.write("vote_summary", rows.select(schema("vote_summary").column_names), origin="vpr vote")
         tx.write("vote_decisions", per_query.select(schema("vote_decisions").column_names), origin="vpr vote")
+        for table, data, partition in extra:
+            if schema(table).kind != "result":
+                raise VprError(f"table {table} is not a result table")
+            tx.replace(table, **partition)
+            tx.write(table, data, origin="vpr vote")
     return run

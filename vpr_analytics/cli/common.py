@@ -17,6 +17,7 @@ from ..errors import VprError
 from ..lake import Lake
 from ..limits import MAX_RATIO
 from ..slug import slugify
+from .options import option
 
 
 @dataclass
@@ -54,7 +55,7 @@ class Context:
 
 pass_ctx = click.make_pass_decorator(Context)
 
-max_ratio_option = click.option(
+max_ratio_option = option(
     "--max-ratio", "max_ratio", type=click.FloatRange(min=1), default=MAX_RATIO, show_default=True,
     help="Refuse a compressed member (.npz, .mat, zip, tar.gz) that inflates to more than this many times its size.")
 
@@ -70,16 +71,24 @@ def _remember(param_key: str) -> Any:
 
 def format_option(f: Any) -> Any:
     """--format table|csv|json, plus --wide and --columns for the table (read by `emit`)."""
-    f = click.option("--columns", "columns", default=None, expose_value=False, callback=_remember(_COLUMNS),
-                     help="Comma-separated columns to print (any format), in that order.")(f)
-    f = click.option("--wide", is_flag=True, expose_value=False, callback=_remember(_WIDE),
-                     help="Table format: every column, however wide.")(f)
-    return click.option("--format", "fmt", type=click.Choice(["table", "csv", "json"]), default="table",
-                        show_default=True, help="Output format.")(f)
+    f = option("--columns", "columns", default=None, expose_value=False, callback=_remember(_COLUMNS),
+               help="Comma-separated columns to print (any format), in that order.")(f)
+    f = option("--wide", is_flag=True, expose_value=False, callback=_remember(_WIDE),
+               help="Table format: every column, however wide.")(f)
+    return option("--format", "fmt", type=click.Choice(["table", "csv", "json"]), default="table",
+                  show_default=True, help="Output format.")(f)
 
 
-def dataset_option(**kw: Any) -> Any:
-    return click.option("--dataset", "-d", required=True, help="Dataset id (as listed by `vpr datasets`).", **kw)
+def require_datasets(ctx: Context, names: tuple[str, ...] | list[str]) -> list[str]:
+    """The slugs of `names` (each may be comma-separated), each checked, duplicates dropped."""
+    wanted = [p.strip() for n in names for p in str(n).split(",") if p.strip()]
+    return list(dict.fromkeys(require_dataset(ctx, n) for n in wanted))
+
+
+def with_dataset(frames: list[tuple[str, pl.DataFrame]]) -> pl.DataFrame:
+    """One frame of several datasets' rows: a `dataset` column first (unless the frames have one)."""
+    out = [f if "dataset" in f.columns else f.select(pl.lit(ds).alias("dataset"), pl.all()) for ds, f in frames]
+    return pl.concat(out, how="vertical_relaxed")
 
 
 def require_dataset(ctx: Context, name: str) -> str:

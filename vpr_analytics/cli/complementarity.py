@@ -1,21 +1,28 @@
-"""`vpr complementarity` (docs/methods.md §2 pair table), `vpr complementarity bounds` and `vpr oracle`."""
+"""`vpr complementarity` (docs/methods.md §2 pair table), `vpr complementarity bounds` and `vpr oracle`.
+
+Each takes several datasets (-d a -d b): `complementarity` and `oracle` list each dataset's
+rows (the `dataset` column says whose); `bounds` summarises C_BA over them.
+"""
 
 from __future__ import annotations
 
 import click
-import polars as pl
 
 from ..analytics import complementarity, oracle
 from ..errors import VprError
-from ..results import write_result
-from .common import Context, emit, format_option, note, pass_ctx, require_dataset, require_techniques
-
-technique_option = click.option(
-    "--technique", "-t", "techniques", multiple=True,
-    help="Only these techniques (repeat or comma-separate; default: all of the dataset).",
+from ..runs.pairs import run_bounds, run_complementarity, run_oracle
+from ..settings import OracleSettings
+from .common import (
+    Context,
+    emit,
+    format_option,
+    note,
+    pass_ctx,
+    require_datasets,
+    require_techniques,
+    with_dataset,
 )
-save_option = click.option("--save/--no-save", default=True, show_default=True,
-                           help="Also write the result table to the lake.")
+from .options import dataset_option, option, save_option, settings_options, technique_option
 
 
 def _names(values: tuple[str, ...]) -> list[str]:
@@ -23,50 +30,54 @@ def _names(values: tuple[str, ...]) -> list[str]:
 
 
 @click.group("complementarity", invoke_without_command=True)
-@click.option("--dataset", "-d", help="Dataset id (as listed by `vpr datasets`).")
-@click.option("--primary", "-p", "primaries", multiple=True, help="Only pairs with this primary (repeatable).")
-@technique_option
+@dataset_option(multiple=True, required=False, help="Dataset id (as listed by `vpr datasets`); repeat for several.")
+@option("--primary", "-p", "primaries", multiple=True, help="Only pairs with this primary (repeatable).")
+@technique_option()
 @format_option
-@save_option
+@save_option()
 @click.pass_context
-def complementarity_group(click_ctx: click.Context, dataset: str | None, primaries: tuple[str, ...],
+def complementarity_group(click_ctx: click.Context, datasets: tuple[str, ...], primaries: tuple[str, ...],
                           techniques: tuple[str, ...], fmt: str, save: bool) -> None:
     """Every ordered pair (primary A, secondary B): 2x2 counts, C_BA = T/(T+F), MAPE, Jaccard overlap.
 
     Example: vpr complementarity --dataset spedtest --primary netvlad
     """
     if click_ctx.invoked_subcommand is not None:
+        if datasets:
+            raise VprError(f"give --dataset after `{click_ctx.invoked_subcommand}` "
+                           f"(vpr complementarity {click_ctx.invoked_subcommand} --dataset D ...)")
         return
     ctx = click_ctx.find_object(Context)
     assert ctx is not None
-    if dataset is None:
+    if not datasets:
         raise VprError("vpr complementarity needs --dataset D (or the subcommand `bounds --dataset D1 --dataset D2`)")
-    ds = require_dataset(ctx, dataset)
-    chosen = require_techniques(ctx, ds, techniques) if techniques else None
-    primary = require_techniques(ctx, ds, primaries) if primaries else None
-    if primary and chosen is not None:
-        chosen += [p for p in primary if p not in chosen]
-    table = complementarity.pair_table(ctx.engine, ds, chosen)
-    if save:
-        full = table if chosen is None else complementarity.pair_table(ctx.engine, ds)
-        write_result(ctx.lake, "complementarity_pairs", full, wait=not ctx.no_wait, dataset=ds)
-    if primary:
-        table = table.filter(table["primary"].is_in(primary))
-    emit(table.select(complementarity.CLI_COLUMNS), fmt, title=f"complementarity on {ds}")
+    frames = []
+    for ds in require_datasets(ctx, datasets):
+        chosen = require_techniques(ctx, ds, techniques) if techniques else None
+        primary = require_techniques(ctx, ds, primaries) if primaries else None
+        if primary and chosen is not None:
+            chosen += [p for p in primary if p not in chosen]
+        table = run_complementarity(ctx.engine, ctx.lake, ds, chosen, save=save, wait=not ctx.no_wait)
+        if primary:
+            table = table.filter(table["primary"].is_in(primary))
+        frames.append((ds, table.select(complementarity.CLI_COLUMNS)))
+    emit(with_dataset(frames), fmt, title=f"complementarity on {', '.join(ds for ds, _ in frames)}")
 
 
 @complementarity_group.command("bounds")
-@click.option("--dataset", "-d", "datasets", multiple=True, required=True, help="A dataset of the set K (repeat).")
-@technique_option
+@dataset_option(multiple=True, help="A dataset of the set K (repeat).")
+@technique_option()
 @format_option
+@save_option("Also write the bounds to the lake (complementarity_bounds, under each dataset of the set).")
 @pass_ctx
-def bounds_command(ctx: Context, datasets: tuple[str, ...], techniques: tuple[str, ...], fmt: str) -> None:
+def bounds_command(ctx: Context, datasets: tuple[str, ...], techniques: tuple[str, ...], fmt: str,
+                   save: bool) -> None:
     """Lower (min), median and upper (max) C_BA per ordered pair over the datasets given.
 
     Example: vpr complementarity bounds --dataset spedtest --dataset corridor
     """
-    dss = list(dict.fromkeys(require_dataset(ctx, d) for d in _names(datasets)))
-    result = complementarity.bounds(ctx.engine, dss, _names(techniques) or None)
+    dss = require_datasets(ctx, datasets)
+    result = run_bounds(ctx.engine, ctx.lake, dss, _names(techniques) or None, save=save, wait=not ctx.no_wait)
     for technique, absent in result.missing.items():
         note(f"technique {technique} is missing from dataset(s) {', '.join(absent)}: "
              f"its pairs use only the datasets that have it (see n_datasets)")
@@ -77,30 +88,28 @@ def bounds_command(ctx: Context, datasets: tuple[str, ...], techniques: tuple[st
 
 
 @click.command("oracle")
-@click.option("--dataset", "-d", required=True, help="Dataset id (as listed by `vpr datasets`).")
-@click.option("--size", "-k", "size", type=int, required=True, help="Number of techniques per subset (K).")
-@click.option("--top", "-n", "top", type=int, default=5, show_default=True, help="How many best subsets to list.")
-@click.option("--method", type=click.Choice(oracle.METHODS), default="auto", show_default=True,
-              help=f"auto: exhaustive when C(n, K) <= {oracle.MAX_EXHAUSTIVE}, else greedy.")
-@technique_option
+@dataset_option(multiple=True)
+@option("--size", "-k", "size", type=int, required=True, help="Number of techniques per subset (K).")
+@settings_options(OracleSettings)
+@technique_option()
 @format_option
-@save_option
+@save_option()
 @pass_ctx
-def oracle_command(ctx: Context, dataset: str, size: int, top: int, method: str, techniques: tuple[str, ...],
-                   fmt: str, save: bool) -> None:
+def oracle_command(ctx: Context, datasets: tuple[str, ...], size: int, settings: OracleSettings,
+                   techniques: tuple[str, ...], fmt: str, save: bool) -> None:
     """Best subsets of K techniques by oracle accuracy (a query counts if any member is right).
 
     Example: vpr oracle --dataset corridor --size 3 --top 5
     """
-    ds = require_dataset(ctx, dataset)
-    chosen = require_techniques(ctx, ds, techniques)
-    table = oracle.oracle_subsets(ctx.engine, ds, size, top=top, techniques=chosen, method=method)
-    if method == "auto" and table["method"][0] == "greedy":
-        note(f"C({len(chosen)}, {size}) subsets is more than {oracle.MAX_EXHAUSTIVE}: greedy selection, may miss the best")
-    if save:
-        stored = table.with_columns(pl.lit(ds).alias("dataset"), pl.lit(chosen, dtype=pl.List(pl.String)).alias("candidates"))
-        write_result(ctx.lake, "oracle_subsets", stored, wait=not ctx.no_wait, dataset=ds, size=str(size))
-    emit(table.select(oracle.COLUMNS), fmt, title=f"oracle subsets of size {size} on {ds}")
+    frames = []
+    for ds in require_datasets(ctx, datasets):
+        chosen = require_techniques(ctx, ds, techniques)
+        run = run_oracle(ctx.engine, ctx.lake, ds, size, chosen, settings, save=save, wait=not ctx.no_wait)
+        if run.greedy_note:
+            note(f"{ds}: {run.greedy_note}" if len(datasets) > 1 else run.greedy_note)
+        frames.append((ds, run.table.select(oracle.COLUMNS)))
+    shown = frames[0][1] if len(frames) == 1 else with_dataset(frames)
+    emit(shown, fmt, title=f"oracle subsets of size {size} on {', '.join(ds for ds, _ in frames)}")
 
 
 def register(group: click.Group) -> None:

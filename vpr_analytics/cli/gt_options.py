@@ -1,21 +1,26 @@
 """Options that state a score matrix's orientation and how the GT is built (docs/methods.md §11).
 
-`layout_option` gives --layout qr|rq; `gt_request_options` gathers --gt, --gt-tolerance,
---gt-layout, --gt-key, --gt-soft, --query-positions, --ref-positions, --radius and
---frame-aligned into one `GtRequest` argument `gt`; `positions_options` gives the
-positions and radius alone (image ingest, whose GT otherwise comes from the registry).
+Every one is generated from its declaration in vpr_analytics/settings/ingest.py:
+`layout_option` gives --layout qr|rq (`ScoresSettings`, or a format's own settings class);
+`gt_request_options` gathers --gt, --gt-tolerance, --gt-layout, --gt-key, --gt-soft,
+--query-positions, --ref-positions, --radius and --frame-aligned into one `GtRequest`
+argument `gt`; `positions_options` gives the positions and radius alone (image ingest,
+whose GT otherwise comes from the registry).
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import click
 
+from ..settings import GtRequest, ScoresSettings, Settings
+from .options import settings_options
+
 PathArg = click.Path(path_type=Path)
+LAYOUT_FIELDS = ("layout", "gt_layout")
 
 
 class LayoutType(click.ParamType):
@@ -35,60 +40,28 @@ class LayoutType(click.ParamType):
         return check_layout(str(value), self.flag)  # a VprError: one `Error:` line, exit 1
 
 
-def layout_option(default: str) -> Callable[..., Any]:
-    return click.option(
-        "--layout", type=LayoutType("--layout"), default=default, show_default=True,
-        help="Orientation of the score matrix, stated, never guessed: qr = rows are queries, "
-             "rq = rows are references (VPR_Tutorial's S = DB x Q).")
+def layout_types(cls: type[Settings]) -> dict[str, LayoutType]:
+    """The layout settings of `cls` parsed by LayoutType (its message for `auto`)."""
+    specs = cls.specs()
+    return {n: LayoutType(specs[n].flag) for n in specs if n in LAYOUT_FIELDS or specs[n].flag == "--gt-layout"}
+
+
+def layout_option(cls: type[Settings] = ScoresSettings) -> Callable[..., Any]:
+    """--layout of `cls` (default ScoresSettings: qr), passed to the command as `layout`."""
+    return settings_options(cls, into=None, only=["layout"], types=layout_types(cls))
 
 
 def positions_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """--query-positions / --ref-positions / --radius."""
-    f = click.option("--radius", type=click.FloatRange(min=0), default=None, metavar="METRES",
-                     help="GT from positions: refs within this distance of the query, inclusive "
-                          "(default 25).")(f)
-    f = click.option("--ref-positions", type=PathArg, default=None,
-                     help="Reference positions: CSV x,y (image order) or name,x,y, a list of file names "
-                          "@utm_east@utm_north@..., or a folder of such images.")(f)
-    f = click.option("--query-positions", type=PathArg, default=None,
-                     help="Query positions (as --ref-positions). With both, GT(q) = refs within --radius "
-                          "metres, and the positions are stored for radius sweeps.")(f)
-    return f
+    """--query-positions / --ref-positions / --radius, each passed as its own keyword."""
+    return settings_options(GtRequest, into=None, only=["query_positions", "ref_positions", "radius"])(f)
 
 
 def gt_request_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """Every GT option, passed to the command as one `gt` (a GtRequest)."""
+    """Every GT option, passed to the command as one `gt` (a GtRequest), checked before any file is read."""
+    return settings_options(GtRequest, into="gt", types=layout_types(GtRequest), check=_check_request)(f)
 
-    @functools.wraps(f)
-    def wrapper(*args: Any, gt_path: Path | None, gt_tolerance: int | None, gt_layout: str | None,
-                gt_key: str | None, gt_soft: str, query_positions: Path | None, ref_positions: Path | None,
-                radius: float | None, frame_aligned: bool, **kw: Any) -> Any:
-        from ..ingest.protocol import GtRequest, check_request
 
-        req = GtRequest(path=gt_path, tolerance=gt_tolerance, layout=gt_layout, key=gt_key, soft=gt_soft,
-                        query_positions=query_positions, ref_positions=ref_positions, radius=radius,
-                        frame_aligned=frame_aligned)
-        check_request(req)  # before any file is read
-        return f(*args, gt=req, **kw)
+def _check_request(req: GtRequest) -> None:
+    from ..ingest.protocol import check_request
 
-    g: Callable[..., Any] = wrapper
-    g = click.option("--frame-aligned", is_flag=True,
-                     help="Query i and reference i show the same place (frame-aligned sequences): allows "
-                          "`vpr metrics --sweep tolerance=...` with a GT file that is not 'same index +- n'.")(g)
-    g = positions_options(g)
-    g = click.option("--gt-soft", type=click.Choice(["ignore", "mask"]), default="ignore", show_default=True,
-                     help="VPR_Tutorial GTsoft: ignore it, or mask = pairs in GTsoft but not GThard are "
-                          "'don't care' (their similarity set to the matrix minimum).")(g)
-    g = click.option("--gt-key", default=None,
-                     help="Array of an .npz / .mat GT file (default: GThard, a struct field such as GT.GThard "
-                          "included, else the single one).")(g)
-    g = click.option("--gt-layout", type=LayoutType("--gt-layout"), default=None,
-                     help="Orientation of a boolean GT matrix: qr (queries x refs) or rq (refs x queries). "
-                          "Default: rq for VPR_Tutorial GThard/GTsoft files, else the score matrix's "
-                          "--layout (qr where there is none).")(g)
-    g = click.option("--gt-tolerance", type=click.IntRange(min=0), default=None,
-                     help="No GT file: query i matches refs i-N..i+N (aligned sequences).")(g)
-    g = click.option("--gt", "gt_path", type=PathArg, default=None,
-                     help="GT: VPR-Bench .npy, boolean matrix .npy/.npz/.mat (VPR_Tutorial GThard/GTsoft, as "
-                          "variables or struct fields), or CSV of query_id,ref_id pairs.")(g)
-    return g
+    check_request(req)

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import click
 import polars as pl
 
-from ..datasets.registry import get_entry, load_registry
+from ..datasets.registry import DEFAULT_DATA_DIR, default_data_dir, get_entry, load_registry
 from ..errors import VprError
 from ..extractors import DEFAULT_TECHNIQUES
 from ..ingest.top_k import check_top_k
@@ -17,20 +16,15 @@ from ..limits import DEFAULT_MAX_BYTES, MAX_PIXELS, parse_bytes
 from .common import Context, emit, format_option, max_ratio_option, note, pass_ctx
 from .gt_options import positions_options
 from .ingest import replace_option, top_k_option
+from .options import option
 
-DEFAULT_DATA_DIR = "data/raw"
-
-registry_option = click.option(
+registry_option = option(
     "--registry", "registry_files", multiple=True, type=click.Path(path_type=Path),
     help="A TOML file of your own dataset entries (repeatable; also $VPR_REGISTRY).")
-quiet_option = click.option("--quiet", "-q", is_flag=True, help="No progress bars.")
-max_pixels_option = click.option(
+quiet_option = option("--quiet", "-q", is_flag=True, help="No progress bars.")
+max_pixels_option = option(
     "--max-pixels", "max_pixels", type=click.IntRange(min=1), default=MAX_PIXELS, show_default=True,
     help="Refuse an image whose header says width x height is more than this (checked before decoding).")
-
-
-def default_data_dir() -> Path:
-    return Path(os.environ.get("VPR_DATA_DIR") or DEFAULT_DATA_DIR)
 
 
 def technique_list(single: tuple[str, ...], joined: str | None) -> list[str]:
@@ -57,19 +51,19 @@ def parse_params(items: tuple[str, ...], weights: Path | None) -> dict[str, dict
 
 
 @click.command("images")
-@click.option("--dataset", "-d", "name", required=True, help="Registered dataset name (see `vpr registry`).")
-@click.option("--data-dir", type=click.Path(path_type=Path), default=None,
+@option("--dataset", "-d", "name", required=True, help="Registered dataset name (see `vpr registry`).")
+@option("--data-dir", type=click.Path(path_type=Path), default=None,
               help=f"Folder holding the dataset's folder (default: $VPR_DATA_DIR or {DEFAULT_DATA_DIR}).")
-@click.option("--technique", "-t", "technique", multiple=True, help="Technique (repeatable).")
-@click.option("--techniques", default=None, help=f"Comma-separated techniques (default: {','.join(DEFAULT_TECHNIQUES)}).")
-@click.option("--param", "params", multiple=True, metavar="TECH.NAME=VALUE",
+@option("--technique", "-t", "technique", multiple=True, help="Technique (repeatable).")
+@option("--techniques", default=None, help=f"Comma-separated techniques (default: {','.join(DEFAULT_TECHNIQUES)}).")
+@option("--param", "params", multiple=True, metavar="TECH.NAME=VALUE",
               help="A technique parameter over the registry's (repeatable), e.g. hog.preset=vprbench.")
-@click.option("--weights", type=click.Path(path_type=Path), default=None, help="AlexNet weights file for alexnet_conv3.")
-@click.option("--prefix", default="", help="Prefix of the technique ids in the lake (e.g. img_).")
-@click.option("--into", "into", default=None, help="Lake dataset id (default: the registry name).")
-@click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes (default: every core).")
-@click.option("--no-cache", is_flag=True, help="Describe every image again, ignoring cached descriptors.")
-@click.option("--replace-dataset", is_flag=True, help="Replace everything the lake holds for the dataset.")
+@option("--weights", type=click.Path(path_type=Path), default=None, help="AlexNet weights file for alexnet_conv3.")
+@option("--prefix", default="", help="Prefix of the technique ids in the lake (e.g. img_).")
+@option("--into", "into", default=None, help="Lake dataset id (default: the registry name).")
+@option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes (default: every core).")
+@option("--no-cache", is_flag=True, help="Describe every image again, ignoring cached descriptors.")
+@option("--replace-dataset", is_flag=True, help="Replace everything the lake holds for the dataset.")
 @top_k_option
 @replace_option
 @max_pixels_option
@@ -119,10 +113,10 @@ def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tu
 
 @click.command("fetch")
 @click.argument("name")
-@click.option("--dest", type=click.Path(path_type=Path), default=None,
+@option("--dest", type=click.Path(path_type=Path), default=None,
               help=f"Where to unpack (default: $VPR_DATA_DIR or {DEFAULT_DATA_DIR}).")
-@click.option("--source", "source", type=int, default=None, help="Use only the N-th downloadable source (0-based).")
-@click.option("--max-bytes", "max_bytes", default=None, metavar="SIZE",
+@option("--source", "source", type=int, default=None, help="Use only the N-th downloadable source (0-based).")
+@option("--max-bytes", "max_bytes", default=None, metavar="SIZE",
               help="Most the download and the unpacked files may take, e.g. 20G (default: the size the registry "
                    f"declares for the source, else {DEFAULT_MAX_BYTES >> 30}G).")
 @max_ratio_option

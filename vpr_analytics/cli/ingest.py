@@ -12,6 +12,7 @@ from ..ingest.readers import read_descriptors
 from ..ingest.top_k import check_top_k
 from .common import Context, max_ratio_option, note, pass_ctx
 from .gt_options import gt_request_options, layout_option
+from .options import option
 
 PathArg = click.Path(path_type=Path)
 
@@ -21,14 +22,14 @@ def ingest_group() -> None:
     """Turn precomputed results, descriptors, images or the embedded sample into lake tables."""
 
 
-top_k_option = click.option(
+top_k_option = option(
     "--top-k", "top_k", type=int, default=None, metavar="K",
     help="Keep only each query's K best references in `scores` (similarity desc, ties to the lowest "
          "ref id); outcomes still come from the full matrix, and score_stats keeps each query's "
          "min/max/count. Default: the full matrix.")
 
 
-replace_option = click.option(
+replace_option = option(
     "--replace", "replace_names", is_flag=True,
     help="Let a name take over an id the lake holds for a different name (e.g. -d caf_ over 'café', "
          "-t 'Net VLAD' over 'net_vlad'): what is stored under the id is replaced. Without it such a name is refused.")
@@ -45,10 +46,10 @@ def report(rep: IngestReport) -> None:
 
 @ingest_group.command("vprbench")
 @click.argument("root", type=PathArg)
-@click.option("--dataset", "-d", required=True, help="Dataset folder name (matched by slug: SPEDTEST = spedtest).")
-@click.option("--technique", "-t", "techniques", multiple=True,
+@option("--dataset", "-d", required=True, help="Dataset folder name (matched by slug: SPEDTEST = spedtest).")
+@option("--technique", "-t", "techniques", multiple=True,
               help="Technique folder to load (repeatable; default: every technique found).")
-@click.option("--replace-dataset", is_flag=True,
+@option("--replace-dataset", is_flag=True,
               help="Replace everything the lake holds for the dataset (the default when no technique is named).")
 @top_k_option
 @replace_option
@@ -80,12 +81,12 @@ def sample_command(ctx: Context, top_k: int | None) -> None:
 
 @ingest_group.command("matrix")
 @click.argument("scores", type=PathArg)
-@click.option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
-@click.option("--technique", "-t", required=True, help="Technique id (stored as its slug).")
-@layout_option("qr")
+@option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
+@option("--technique", "-t", required=True, help="Technique id (stored as its slug).")
+@layout_option()
 @gt_request_options
-@click.option("--key", default=None, help="Array of a .npz or variable of a .mat SCORES file (default: the single one).")
-@click.option("--distance", is_flag=True, help="SCORES are distances (smaller = more similar): negate them.")
+@option("--key", default=None, help="Array of a .npz or variable of a .mat SCORES file (default: the single one).")
+@option("--distance", is_flag=True, help="SCORES are distances (smaller = more similar): negate them.")
 @top_k_option
 @replace_option
 @max_ratio_option
@@ -107,14 +108,14 @@ def matrix_command(ctx: Context, scores: Path, dataset: str, technique: str, lay
 
 
 @ingest_group.command("descriptors")
-@click.option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
-@click.option("--technique", "-t", required=True, help="Technique id (stored as its slug).")
-@click.option("--queries", "queries", type=PathArg, required=True, help="Query descriptors, Q x D (.npy, .npz, .mat).")
-@click.option("--refs", "refs", type=PathArg, required=True, help="Reference descriptors, R x D (.npy, .npz, .mat).")
+@option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
+@option("--technique", "-t", required=True, help="Technique id (stored as its slug).")
+@option("--queries", "queries", type=PathArg, required=True, help="Query descriptors, Q x D (.npy, .npz, .mat).")
+@option("--refs", "refs", type=PathArg, required=True, help="Reference descriptors, R x D (.npy, .npz, .mat).")
 @gt_request_options
-@click.option("--metric", type=click.Choice(["cosine", "l2"]), default="cosine", show_default=True,
+@option("--metric", type=click.Choice(["cosine", "l2"]), default="cosine", show_default=True,
               help="cosine similarity, or l2 = minus the Euclidean distance.")
-@click.option("--key", default=None, help="Variable of .npz/.mat descriptor files (default: the single one).")
+@option("--key", default=None, help="Variable of .npz/.mat descriptor files (default: the single one).")
 @top_k_option
 @replace_option
 @max_ratio_option

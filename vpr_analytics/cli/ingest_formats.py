@@ -6,32 +6,28 @@ from pathlib import Path
 
 import click
 
+from ..settings import TutorialSettings, VmeSettings
 from .common import Context, max_ratio_option, pass_ctx
-from .gt_options import LayoutType, PathArg, layout_option
+from .gt_options import PathArg, layout_types
 from .ingest import replace_option, report, top_k_option
+from .options import option, settings_options
 
 
 @click.command("tutorial")
 @click.argument("path", type=PathArg)
-@click.option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
-@click.option("--technique", "-t", default=None,
+@option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
+@option("--technique", "-t", default=None,
               help="Technique id of a plain S file (files S_<technique>.* are named by their files).")
-@layout_option("rq")
-@click.option("--gt-layout", type=LayoutType("--gt-layout"), default="rq", show_default=True,
-              help="Orientation of GThard / GTsoft (VPR_Tutorial writes them refs x queries).")
-@click.option("--gt-soft", type=click.Choice(["ignore", "mask"]), default="ignore", show_default=True,
-              help="mask: pairs in GTsoft but not GThard are 'don't care' (similarity set to the matrix minimum).")
-@click.option("--key", default=None, help="Array or variable holding S (default: S in a file that also holds "
+@settings_options(TutorialSettings, into=None, types=layout_types(TutorialSettings))
+@option("--key", default=None, help="Array or variable holding S (default: S in a file that also holds "
                                           "the GT, else the single one).")
-@click.option("--distance", is_flag=True, help="S holds distances (smaller = more similar): negate them.")
-@click.option("--frame-aligned", is_flag=True,
-              help="Query i and reference i show the same place: allows tolerance sweeps.")
+@option("--distance", is_flag=True, help="S holds distances (smaller = more similar): negate them.")
 @top_k_option
 @replace_option
 @max_ratio_option
 @pass_ctx
 def tutorial_command(ctx: Context, path: Path, dataset: str, technique: str | None, layout: str, gt_layout: str,
-                     gt_soft: str, key: str | None, distance: bool, frame_aligned: bool, top_k: int | None,
+                     soft: str, key: str | None, distance: bool, frame_aligned: bool, top_k: int | None,
                      replace_names: bool, max_ratio: float) -> None:
     """Ingest a VPR_Tutorial output: PATH is an .npz/.mat holding S, GThard (and GTsoft), or a folder
     holding such a GT file (GT.npz, gt.mat with struct GT, ...) and S.* or S_<technique>.* score files."""
@@ -39,24 +35,22 @@ def tutorial_command(ctx: Context, path: Path, dataset: str, technique: str | No
     from ..ingest.tutorial import ingest_tutorial
 
     check_top_k(top_k)
-    report(ingest_tutorial(ctx.lake, path, dataset, technique, layout=layout, gt_layout=gt_layout, soft=gt_soft,
+    report(ingest_tutorial(ctx.lake, path, dataset, technique, layout=layout, gt_layout=gt_layout, soft=soft,
                            key=key, distance=distance, frame_aligned=frame_aligned, top_k=top_k,
                            wait=not ctx.no_wait, replace_names=replace_names, max_ratio=max_ratio))
 
 
 @click.command("vme")
 @click.argument("folder", type=PathArg)
-@click.option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
-@click.option("--technique", "-t", default=None, help="Technique id (default: the run's method, from info.log).")
-@click.option("--queries-list", type=PathArg, default=None,
+@option("--dataset", "-d", required=True, help="Dataset id (stored as its slug).")
+@option("--technique", "-t", default=None, help="Technique id (default: the run's method, from info.log).")
+@option("--queries-list", type=PathArg, default=None,
               help="Query image names in descriptor order, one per line (e.g. queries_images_paths.txt).")
-@click.option("--database-list", type=PathArg, default=None, help="Database image names, as --queries-list.")
-@click.option("--queries-folder", type=PathArg, default=None,
+@option("--database-list", type=PathArg, default=None, help="Database image names, as --queries-list.")
+@option("--queries-folder", type=PathArg, default=None,
               help="Query image folder, read for names only (its *_images_paths.txt, else **/*.jpg sorted).")
-@click.option("--database-folder", type=PathArg, default=None, help="Database image folder, as --queries-folder.")
-@click.option("--radius", type=click.FloatRange(min=0), default=None, metavar="METRES",
-              help="GT: database images within this distance of the query (default: the run's "
-                   "positive_dist_threshold, else 25).")
+@option("--database-folder", type=PathArg, default=None, help="Database image folder, as --queries-folder.")
+@settings_options(VmeSettings, into=None)
 @top_k_option
 @replace_option
 @max_ratio_option

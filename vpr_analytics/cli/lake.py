@@ -9,6 +9,7 @@ import click
 
 from ..errors import VprError
 from .common import Context, pass_ctx
+from .options import option
 
 
 @click.group("lake")
@@ -22,8 +23,8 @@ def _require_lake(ctx: Context) -> None:
 
 
 @lake_group.command("check")
-@click.option("--no-hashes", is_flag=True, help="Skip re-hashing file contents (faster).")
-@click.option("--outcomes", "recompute", is_flag=True,
+@option("--no-hashes", is_flag=True, help="Skip re-hashing file contents (faster).")
+@option("--outcomes", "recompute", is_flag=True,
               help="Also recompute outcomes from the stored scores (sql/outcomes/outcomes.sql) and compare.")
 @pass_ctx
 def check_command(ctx: Context, no_hashes: bool, recompute: bool) -> None:

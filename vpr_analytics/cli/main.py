@@ -21,6 +21,7 @@ import click
 
 from .. import __version__
 from ..errors import VprError
+from .options import VprOption, option
 
 _M = "vpr_analytics.cli."
 
@@ -115,17 +116,17 @@ class LazyGroup(click.Group):
 
 
 @click.group(cls=LazyGroup, lazy=LAZY_COMMANDS, context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--lake", "lake", type=click.Path(path_type=Path), default=None,
+@option("--lake", "lake", type=click.Path(path_type=Path), default=None,
               help="Lake folder (default: $VPR_LAKE or ./lake).")
-@click.option("--debug", is_flag=True, help="Show tracebacks and the SQL of failing statements.")
-@click.option("--no-wait", is_flag=True, help="Fail instead of waiting when another writer holds the lake.")
-@click.option("--engine", "engine_name", type=click.Choice(["duckdb", "spark"]), default="duckdb", show_default=True,
+@option("--debug", is_flag=True, help="Show tracebacks and the SQL of failing statements.")
+@option("--no-wait", is_flag=True, help="Fail instead of waiting when another writer holds the lake.")
+@option("--engine", "engine_name", type=click.Choice(["duckdb", "spark"]), default="duckdb", show_default=True,
               help="Query engine: DuckDB on this machine, or Apache Spark (the `spark` extra and Java 17).")
-@click.option("--spark-master", default="local[2]", show_default=True,
+@option("--spark-master", default="local[2]", show_default=True,
               help="Spark master for --engine spark: local[N], spark://HOST:7077, yarn, k8s://...")
-@click.option("--threads", type=click.IntRange(min=1), default=None, envvar="VPR_THREADS", show_envvar=True,
+@option("--threads", type=click.IntRange(min=1), default=None, envvar="VPR_THREADS", show_envvar=True,
               help="DuckDB threads (default: DuckDB's choice, all cores). Results are identical for any count.")
-@click.version_option(__version__, prog_name="vpr")
+@click.version_option(__version__, prog_name="vpr", cls=VprOption)
 @click.pass_context
 def cli(click_ctx: click.Context, lake: Path | None, debug: bool, no_wait: bool, engine_name: str,
         spark_master: str, threads: int | None) -> None:

@@ -9,12 +9,13 @@ import click
 from ..errors import VprError
 from ..readonly import check_read_only
 from .common import Context, emit, format_option, pass_ctx
+from .options import option
 
 
 @click.command("sql")
 @click.argument("query", required=False)
-@click.option("--file", "sql_file", type=click.Path(path_type=Path), help="Read the query from a .sql file.")
-@click.option("--allow-external", is_flag=True,
+@option("--file", "sql_file", type=click.Path(path_type=Path), help="Read the query from a .sql file.")
+@option("--allow-external", is_flag=True,
               help="Let the query read files outside the lake (read_csv of other files, ...); it never lets it write.")
 @format_option
 @pass_ctx

@@ -15,6 +15,7 @@ from ..report.page import single_chart_page
 from ..report.render import EXPORT_FORMATS, to_png, to_svg
 from ..slug import slugify
 from .common import Context, note, pass_ctx
+from .options import dataset_option, option
 from .pipeline import pipeline_command
 
 
@@ -44,32 +45,37 @@ def _datasets(ctx: Context, names: tuple[str, ...]) -> list[str]:
 
 
 @click.command("report")
-@click.option("--dataset", "-d", "datasets", multiple=True, required=True, help="Dataset id (repeat for several).")
-@click.option("--techniques", "-t", "techniques", multiple=True,
+@dataset_option(multiple=True)
+@option("--techniques", "-t", "techniques", multiple=True,
               help="Only these techniques (comma-separated or repeated; default: all).")
-@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("report.html"), show_default=True,
+@option("--out", "out", type=click.Path(path_type=Path), default=Path("report.html"), show_default=True,
               help="HTML file to write.")
 @pass_ctx
 def report_command(ctx: Context, datasets: tuple[str, ...], techniques: tuple[str, ...], out: Path) -> None:
     """Write one self-contained HTML report (opens offline) of what the lake holds for the datasets.
 
-    Sections appear when their inputs exist: techniques (outcomes), complementarity, SwitchHit,
-    SwitchFuse and voting (their result tables; `vpr pipeline` runs them all).
+    The report shows only stored results, as the analyses wrote them: findings (`vpr
+    leaderboard`), techniques (`vpr metrics`), protocol (`vpr metrics --sweep`),
+    complementarity (`vpr complementarity`, `oracle`, `complementarity bounds` over the
+    datasets), SwitchHit, SwitchFuse and voting; a section appears when its tables exist, and
+    a note says what is missing or out of date. `vpr pipeline` runs them all.
 
     Example: vpr report --dataset corridor --dataset spedtest --out report.html
     """
     dss = _datasets(ctx, datasets)
     result = write_report(ctx.engine, ctx.lake, dss, out, techniques=_techniques(ctx, dss, techniques))
+    for text in result.notes:
+        note(text)
     note(f"wrote {result.path} ({result.n_bytes / 1e6:.2f} MB): sections {', '.join(result.sections)}; "
          f"{result.n_charts} charts, {result.n_tables} tables")
 
 
 @click.command("chart")
 @click.argument("name", required=False)
-@click.option("--dataset", "-d", "datasets", multiple=True, help="Dataset id (repeat for charts across datasets).")
-@click.option("--techniques", "-t", "techniques", multiple=True, help="Only these techniques.")
-@click.option("--out", "out", type=click.Path(path_type=Path), help="Output file: .html, .svg or .png.")
-@click.option("--list", "list_names", is_flag=True, help="List the chart names and what each needs.")
+@dataset_option(multiple=True, required=False, help="Dataset id (repeat for charts across datasets).")
+@option("--techniques", "-t", "techniques", multiple=True, help="Only these techniques.")
+@option("--out", "out", type=click.Path(path_type=Path), help="Output file: .html, .svg or .png.")
+@option("--list", "list_names", is_flag=True, help="List the chart names and what each needs.")
 @pass_ctx
 def chart_command(ctx: Context, name: str | None, datasets: tuple[str, ...], techniques: tuple[str, ...],
                   out: Path | None, list_names: bool) -> None:

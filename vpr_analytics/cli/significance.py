@@ -1,23 +1,25 @@
-"""`vpr mcnemar`: significance of the difference of every pair of techniques (docs/methods.md §7)."""
+"""`vpr mcnemar`: significance of the difference of every pair of techniques (docs/methods.md §7).
+
+Several datasets (-d a -d b) list each dataset's pairs (a `dataset` column first); Holm's
+family stays the pairs of one dataset.
+"""
 
 from __future__ import annotations
 
 import click
-import polars as pl
 
-from ..analytics.significance import mcnemar_pairs, technique_outcomes
-from ..results import write_result
-from .common import Context, emit, format_option, pass_ctx, require_dataset, require_techniques
+from ..runs.pairs import run_mcnemar
+from .common import Context, emit, format_option, pass_ctx, require_datasets, require_techniques, with_dataset
+from .options import dataset_option, save_option, technique_option
 
 
 @click.command("mcnemar")
-@click.option("--dataset", "-d", required=True, help="Dataset id (as listed by `vpr datasets`).")
-@click.option("--technique", "-t", "techniques", multiple=True,
-              help="Only these techniques (repeat or comma-separate; default: all of the dataset).")
+@dataset_option(multiple=True)
+@technique_option()
 @format_option
-@click.option("--save/--no-save", default=True, show_default=True, help="Also write the result table to the lake.")
+@save_option()
 @pass_ctx
-def mcnemar_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt: str, save: bool) -> None:
+def mcnemar_command(ctx: Context, datasets: tuple[str, ...], techniques: tuple[str, ...], fmt: str, save: bool) -> None:
     """Every pair of techniques once (first = the better): N_sf, N_fs, Z, exact p, Holm's p_holm.
 
     Z = (N_sf - N_fs) / sqrt(N_sf + N_fs); p_value is the exact two-sided binomial p;
@@ -26,15 +28,14 @@ def mcnemar_command(ctx: Context, dataset: str, techniques: tuple[str, ...], fmt
 
     Example: vpr mcnemar --dataset corridor --technique netvlad,cohog,hog
     """
-    ds = require_dataset(ctx, dataset)
-    chosen = require_techniques(ctx, ds, techniques)
-    outcomes = technique_outcomes(ctx.engine, ds)
-    table = mcnemar_pairs(ctx.engine, outcomes, chosen)
-    if save:
-        full = table if not techniques else mcnemar_pairs(ctx.engine, outcomes, require_techniques(ctx, ds, None))
-        write_result(ctx.lake, "mcnemar_pairs", full.with_columns(pl.lit(ds).alias("dataset")),
-                     wait=not ctx.no_wait, dataset=ds)
-    emit(table, fmt, title=f"McNemar on {ds}: each pair once, first = the better; significant = p_holm < 0.05")
+    frames = []
+    for ds in require_datasets(ctx, datasets):
+        every = require_techniques(ctx, ds, None)
+        chosen = require_techniques(ctx, ds, techniques) if techniques else every
+        frames.append((ds, run_mcnemar(ctx.engine, ctx.lake, ds, chosen, every, save=save, wait=not ctx.no_wait)))
+    shown = frames[0][1] if len(frames) == 1 else with_dataset(frames)
+    emit(shown, fmt, title=f"McNemar on {', '.join(ds for ds, _ in frames)}: each pair once, first = the better; "
+                           "significant = p_holm < 0.05")
 
 
 def register(group: click.Group) -> None:

@@ -24,6 +24,8 @@ ENV_VAR = "VPR_REGISTRY"
 GT_RULES = ("vprbench_npy", "file", "tolerance")
 SORTS = ("digits", "name")
 SOURCE_KINDS = ("archive", "page")
+DEFAULT_DATA_DIR = "data/raw"  # where datasets' folders are looked for and fetched to (also $VPR_DATA_DIR)
+DATA_DIR_ENV = "VPR_DATA_DIR"
 _KEYS = {"title", "folders", "queries", "refs", "glob", "sort", "gt", "params", "sources", "citation",
          "thesis", "extends"}
 _DIGITS = re.compile(r"\d+")
@@ -264,3 +266,8 @@ def get_entry(name: str, extra: list[Path] | tuple[Path, ...] = ()) -> DatasetEn
         raise VprError(f"unknown dataset {name!r}: the registry knows {', '.join(sorted(registry))} "
                        f"(add your own with --registry FILE or {ENV_VAR})")
     return entry
+
+
+def default_data_dir() -> Path:
+    """$VPR_DATA_DIR, else DEFAULT_DATA_DIR: where `vpr ingest images`, `vpr fetch` and `vpr pipeline` look."""
+    return Path(os.environ.get(DATA_DIR_ENV) or DEFAULT_DATA_DIR)

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import VprError
 from ..lake import Lake
+from ..settings.ingest import ScoresSettings
 from ..slug import slugify
 from .core import IngestReport, TechniqueMatrix, ingest
 from .layout import LAYOUTS, check_layout, to_query_rows
@@ -58,7 +59,7 @@ def positions_rows(built: BuiltGT, dataset: str):  # noqa: ANN201 - a pyarrow ta
 
 
 def ingest_matrix_files(lake: Lake, dataset: str, files: list[MatrixFile], req: GtRequest, *,
-                        layout: str = "qr", distance: bool = False, top_k: int | None = None,
+                        layout: str = ScoresSettings.layout, distance: bool = False, top_k: int | None = None,
                         wait: bool = True, source: str | None = None, what: str = "similarity matrix",
                         replace_names: bool = False, max_ratio: float | None = None) -> IngestReport:
     """Ingest each file as one technique of `dataset`, with the GT `req` asks for.

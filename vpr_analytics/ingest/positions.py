@@ -28,9 +28,9 @@ import numpy as np
 import pyarrow as pa
 
 from ..errors import VprError
+from ..settings.ingest import DEFAULT_RADIUS as DEFAULT_RADIUS
 from .ground_truth import GroundTruth
 
-DEFAULT_RADIUS = 25.0
 SIDES = ("query", "ref")
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
 X_NAMES = ("x", "east", "easting", "utm_east", "utm_easting")

@@ -9,15 +9,16 @@ pairs to mask, and the positions to store.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import VprError
+from ..settings.ingest import DEFAULT_RADIUS, ScoresSettings
+from ..settings.ingest import GtRequest as GtRequest
 from .ground_truth import GroundTruth
 from .layout import check_gt_queries
-from .positions import DEFAULT_RADIUS, Positions, align, gt_from_positions, read_positions
+from .positions import Positions, align, gt_from_positions, read_positions
 
 VARIANTS = ("hard", "soft_mask")
 
@@ -57,25 +58,6 @@ def detect_tolerance(gt: GroundTruth) -> int | None:
 
 
 @dataclass
-class GtRequest:
-    """What the user said about the GT: a file, a tolerance, or positions (see `build_ground_truth`)."""
-
-    path: Path | None = None
-    tolerance: int | None = None
-    layout: str | None = None  # --gt-layout; None: rq for VPR_Tutorial files, else the scores' layout
-    key: str | None = None
-    soft: str = "ignore"  # or "mask"
-    query_positions: Path | None = None
-    ref_positions: Path | None = None
-    radius: float | None = None  # None: DEFAULT_RADIUS when the GT comes from positions
-    frame_aligned: bool = False
-
-    @property
-    def has_positions(self) -> bool:
-        return self.query_positions is not None or self.ref_positions is not None
-
-
-@dataclass
 class BuiltGT:
     gt: GroundTruth
     protocol: Protocol
@@ -85,7 +67,8 @@ class BuiltGT:
 
 
 def check_request(req: GtRequest) -> None:
-    """Refuse contradictory options before any file is read."""
+    """Refuse values out of range and contradictory options before any file is read."""
+    req.validate()
     sources = [name for name, given in (("--gt FILE", req.path is not None),
                                         ("--gt-tolerance N", req.tolerance is not None)) if given]
     if len(sources) > 1:
@@ -100,13 +83,11 @@ def check_request(req: GtRequest) -> None:
     if req.radius is not None and sources:
         raise VprError(f"--radius builds the GT from positions; it cannot be combined with {sources[0]} "
                        "(positions given with a GT file are stored, for radius sweeps, without --radius)")
-    if req.soft not in ("ignore", "mask"):
-        raise VprError(f"--gt-soft must be ignore or mask, got {req.soft!r}")
     if req.soft == "mask" and req.path is None:
         raise VprError("--gt-soft mask needs --gt FILE, a VPR_Tutorial .npz or .mat holding GThard and GTsoft")
 
 
-def build_ground_truth(req: GtRequest, n_queries: int, n_refs: int, *, scores_layout: str = "qr",
+def build_ground_truth(req: GtRequest, n_queries: int, n_refs: int, *, scores_layout: str = ScoresSettings.layout,
                        query_names: list[str] | None = None, ref_names: list[str] | None = None,
                        max_ratio: float | None = None) -> BuiltGT:
     """The GT the request asks for, for a Q x R score matrix (already queries x refs).

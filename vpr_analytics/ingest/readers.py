@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 
 from ..errors import VprError
+from ..settings.ingest import ScoresSettings
 from .csv_tables import check_ids, first_duplicate, gt_pairs_csv, pivot_long, score_matrix_csv
 from .ground_truth import GroundTruth
 from .layout import LAYOUTS, gt_to_query_rows
@@ -173,7 +174,7 @@ def _integer(x: object) -> int:
 
 def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: str | None = None,
                       key: str | None = None, notes: list[str] | None = None,
-                      scores_layout: str = "qr", max_ratio: float | None = None) -> GroundTruth:
+                      scores_layout: str = ScoresSettings.layout, max_ratio: float | None = None) -> GroundTruth:
     """GT for a Q x R matrix from a VPR-Bench .npy, a boolean matrix (.npy/.npz/.mat) or a pairs CSV.
 
     `layout` states how a boolean matrix is laid out: `qr` (queries x refs) or `rq` (refs x

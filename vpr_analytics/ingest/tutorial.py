@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import VprError
 from ..lake import Lake
+from ..settings.ingest import TutorialSettings
 from .layout import gt_to_query_rows
 from .readers import MATRIX_SUFFIXES, boolean_matrix, named_arrays, pick_key
 
@@ -158,8 +159,9 @@ def _holds_score(path: Path, max_ratio: float | None) -> bool:
 
 
 def ingest_tutorial(lake: Lake, path: Path | str, dataset: str, technique: str | None, *,
-                    layout: str = "rq", gt_layout: str | None = None, soft: str = "ignore",
-                    key: str | None = None, distance: bool = False, frame_aligned: bool = False,
+                    layout: str = TutorialSettings.layout, gt_layout: str | None = None,
+                    soft: str = TutorialSettings.soft,
+                    key: str | None = None, distance: bool = False, frame_aligned: bool = TutorialSettings.frame_aligned,
                     top_k: int | None = None, wait: bool = True, replace_names: bool = False,
                     max_ratio: float | None = None) -> IngestReport:
     """Ingest a VPR_Tutorial output (a file holding S and the GT, or a folder; see `locate`).

@@ -1,5 +1,5 @@
-"""Assembling a report: the registry of charts and tables, sections from what the lake holds,
-the provenance header, and the HTML file."""
+"""Assembling a report: the registry of charts and tables, sections from the stored results the
+lake holds (the rule: report/data.py), the provenance header, and the HTML file."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from types import ModuleType
 from typing import Any
 
 from .. import __version__
-from ..analytics.protocol import describe_protocol
 from ..atomic import write_atomically
+from ..display import describe_protocol
 from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
@@ -116,6 +116,7 @@ class ReportResult:
     sections: list[str]
     n_charts: int
     n_tables: int
+    notes: list[str]  # results not stored or out of date (see ReportData.notes)
 
 
 def check_datasets(lake: Lake, datasets: list[str]) -> None:
@@ -138,7 +139,9 @@ def write_report(engine: Engine, lake: Lake, datasets: list[str], out: Path, *,
     data = ReportData(engine, lake, datasets, techniques)
     sections = build_sections(data)
     if not sections:
-        raise VprError(f"nothing to report for {', '.join(datasets)}: the lake has no outcomes for them")
+        raise VprError(f"nothing to report for {', '.join(datasets)}: the lake holds no stored results for them "
+                       f"(the report shows what the analyses stored: run `vpr pipeline` or the analyses, e.g. "
+                       f"`vpr metrics -d {datasets[0]}`)")
     params = {"report datasets": ", ".join(datasets),
               "techniques": ", ".join(techniques) if techniques else "all in the lake",
               "display": f"at most {MAX_MARKS:,} marks and {CURVE_POINTS} points per curve per chart "
@@ -148,4 +151,5 @@ def write_report(engine: Engine, lake: Lake, datasets: list[str], out: Path, *,
     write_atomically(out, text)  # a temporary file, then one rename: never half a report
     items = [i for s in sections for i in s.items]
     return ReportResult(out, out.stat().st_size, [s.id for s in sections],
-                        sum(isinstance(i, ChartItem) for i in items), sum(isinstance(i, TableItem) for i in items))
+                        sum(isinstance(i, ChartItem) for i in items), sum(isinstance(i, TableItem) for i in items),
+                        data.notes)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import polars as pl
 
-from ...analytics import complementarity
 from .. import charts, radar
 from ..data import ReportData
 from ..items import Entry
@@ -49,13 +48,22 @@ def bars_across_datasets(data: ReportData, datasets: list[str]):  # noqa: ANN201
 
 
 def bounds_radar(data: ReportData, datasets: list[str]):  # noqa: ANN201
-    """Lower / median / upper C_BA over the datasets (library `complementarity.bounds`)."""
+    """Lower / median / upper C_BA over the datasets, as `vpr complementarity bounds` stored them
+    under each dataset of the set (complementarity_bounds)."""
     usable = [ds for ds in datasets if len(data.techniques(ds)) >= 2]
     if len(usable) < 2:
         return None
-    result = complementarity.bounds(data.engine, usable, data.selected)
-    long = result.table.unpivot(index=["primary", "secondary"], on=["lower", "median", "upper"],
-                                variable_name="bound", value_name="c_ba")
+    name = "+".join(sorted(usable))
+    stored = [data.rows("complementarity_bounds", ds, dataset_set=name) for ds in usable]
+    if any(rows is None for rows in stored):
+        flags = " ".join(f"-d {ds}" for ds in sorted(usable))
+        data.note(f"bounds of C_BA over {', '.join(sorted(usable))} are not stored: run "
+                  f"`vpr complementarity bounds {flags}` to draw their radar")
+        return None
+    table = data.filter_techniques(stored[0], "primary", "secondary")  # type: ignore[arg-type]
+    long = table.sort("primary", "secondary").unpivot(index=["primary", "secondary"],
+                                                      on=["lower", "median", "upper"],
+                                                      variable_name="bound", value_name="c_ba")
     geometry = radar.radar_geometry(long, panel="primary", axis="secondary", series="bound", value="c_ba",
                                     max_value=1.0)
     return radar.radar(geometry, title=f"Bounds of C_BA over {', '.join(usable)} per primary",
@@ -89,7 +97,8 @@ ENTRIES = [
     Entry("complementarity-heatmap", "complementarity", "C_BA heat map, primary x secondary", heatmap),
     Entry("complementarity-bars", "complementarity", "C_BA per primary, grouped by dataset",
           bars_across_datasets, per_dataset=False),
-    Entry("bounds-radar", "complementarity", "lower / median / upper C_BA per primary over the datasets",
+    Entry("bounds-radar", "complementarity", "lower / median / upper C_BA per primary over the datasets "
+          "(complementarity_bounds, written by vpr complementarity bounds)",
           bounds_radar, per_dataset=False),
     Entry("mape-table", "complementarity", "MAPE per pair", mape_table, kind="table"),
     Entry("oracle-gains", "complementarity", "best oracle subsets by size with each member's gain", oracle_gains),

@@ -1,13 +1,15 @@
 """Findings, the report's first section: per dataset, the best single technique with its
 interval, each ensemble family's best system against it in one plain sentence (delta, Z,
 p_holm), a dot-and-whisker chart of every system's accuracy with its Wilson interval, and
-the leaderboard (docs/methods.md §7, §14). Everything shown comes from `leaderboard`."""
+the leaderboard (docs/methods.md §7, §14). Everything shown comes from the stored leaderboard
+(the result table `vpr leaderboard` and `vpr pipeline` write); when systems were stored or
+replaced since, the report says so and which command brings it up to date."""
 
 from __future__ import annotations
 
 import polars as pl
 
-from ...analytics.leaderboard import TECHNIQUE, best_per_family, leaderboard
+from ...analytics.leaderboard import COLUMNS, ENSEMBLE_FAMILIES, TECHNIQUE
 from ...display import format_float
 from .. import charts
 from ..data import ReportData
@@ -26,10 +28,42 @@ TABLE_COLUMNS = ["system", "family", "run_id", "n_correct", "accuracy", "accurac
 
 
 def board(data: ReportData, ds: str) -> pl.DataFrame | None:
-    """The dataset's leaderboard (None when the lake has no technique outcomes for it)."""
-    if not data.techniques(ds):
+    """The dataset's stored leaderboard in board order (None when `vpr leaderboard` has not stored one)."""
+    stored = data.rows("leaderboard", ds)
+    if stored is None:
+        if data.techniques(ds):
+            data.note(f"{ds}: no stored leaderboard, so no findings: run `vpr leaderboard -d {ds}` (or `vpr pipeline`)")
         return None
-    return data.memo(("leaderboard", ds), lambda: leaderboard(data.engine, ds))
+    _check_fresh(data, ds, stored)
+    return stored.sort("position").select(COLUMNS)
+
+
+def _check_fresh(data: ReportData, ds: str, stored: pl.DataFrame) -> None:
+    """A note when the stored leaderboard lists other systems than the lake now holds."""
+    listed = stored.select("family", "system", pl.col("run_id").fill_null("")).unique()
+    now = data.stored_runs(ds)
+    new = now.join(listed, on=["family", "system", "run_id"], how="anti")
+    gone = listed.join(now, on=["family", "system", "run_id"], how="anti")
+    if new.height or gone.height:
+        parts = ([f"{new.height} system run(s) stored since (e.g. {new['system'][0]})"] if new.height else []) + \
+                ([f"{gone.height} no longer stored (e.g. {gone['system'][0]})"] if gone.height else [])
+        data.note(f"{ds}: the stored leaderboard is out of date: {'; '.join(parts)}; run `vpr leaderboard -d {ds}` "
+                  "to bring the findings up to date")
+
+
+def family_order(families: list[str]) -> list[str]:
+    """Ensemble families in display order: ENSEMBLE_FAMILIES first, any other after, by name."""
+    present = [f for f in dict.fromkeys(families) if f != TECHNIQUE]
+    return [f for f in ENSEMBLE_FAMILIES if f in present] + sorted(f for f in present if f not in ENSEMBLE_FAMILIES)
+
+
+def best_per_family(frame: pl.DataFrame) -> pl.DataFrame:
+    """The first (best) row of each ensemble family of a sorted leaderboard, families in display order."""
+    families = family_order(frame["family"].to_list())
+    firsts = frame.filter(pl.col("family") != TECHNIQUE).group_by("family", maintain_order=True).first()
+    order = pl.DataFrame({"family": families, "_order": list(range(len(families)))},
+                         schema={"family": pl.String, "_order": pl.Int64})
+    return firsts.join(order, on="family").sort("_order").drop("_order").select(frame.columns)
 
 
 def describe(row: dict) -> str:

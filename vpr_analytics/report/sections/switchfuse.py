@@ -1,5 +1,6 @@
 """SwitchFuse (thesis chapter 5, figs. 5.4-5.7, 5.9): correct counts and PR curves of SwitchFuse
-vs SwitchHit per unit and on the union, MPF, fuse-all and the techniques; the rescue counts."""
+vs SwitchHit per unit and on the union, MPF, fuse-all and the techniques; the rescue counts;
+all as `vpr switchfuse` stored them (switchfuse_summary, pr_curves, switchfuse_rescue)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,7 @@ import json
 
 import polars as pl
 
-from ...analytics import fusion, metrics, significance, switchhit_report
-from ...schema import all_schemas
+from ...analytics.fusion import RESCUE_STATUSES
 from .. import charts
 from ..data import ReportData
 from ..items import Entry
@@ -18,7 +18,7 @@ SECTION = ("switchfuse", "SwitchFuse",
            "normalised similarities (docs/methods.md §5). Compared with SwitchHit, MPF (best 3 of the training folds fused), "
            "fusing all the units' techniques, and each technique alone.")
 ENSEMBLES = ("switchfuse", "mpf", "fuse_all", "switchhit_union")
-OUTCOMES_TABLE = "switchfuse_outcomes"  # per system and query, when the analysis stores it
+FAMILY = "switchfuse"
 
 
 def _summary(data: ReportData, ds: str) -> pl.DataFrame | None:
@@ -42,29 +42,19 @@ def correct(data: ReportData, datasets: list[str]):  # noqa: ANN201
                                  note=_settings(summary))
 
 
+def _techniques(summary: pl.DataFrame) -> list[str]:
+    return [s for s in summary["system"] if s not in ENSEMBLES and not s.startswith("switchhit_")]
+
+
 def pr(data: ReportData, datasets: list[str]):  # noqa: ANN201
-    """All systems' curves from the per-system outcomes table when stored, else SwitchFuse's
-    (its fused score) and the techniques' (top-1 score)."""
+    """Every system's curve, as the run stored them (pr_curves)."""
     (ds,) = datasets
     summary = _summary(data, ds)
-    decisions = data.rows("switchfuse_decisions", ds)
-    if summary is None or decisions is None:
+    points = data.curves(ds, FAMILY)
+    if summary is None or points is None:
         return None
-    note = None
-    if OUTCOMES_TABLE in all_schemas() and data.rows(OUTCOMES_TABLE, ds) is not None:
-        outcomes = data.rows(OUTCOMES_TABLE, ds).select("system", "query_id", "correct", "score")  # type: ignore[union-attr]
-    else:
-        techniques = [s for s in summary["system"] if s not in ENSEMBLES and not s.startswith("switchhit_")]
-        fused = decisions.select(pl.lit("switchfuse").alias("system"), pl.col("query_id").cast(pl.Int64), "correct",
-                                 pl.col("fused_score").cast(pl.Float64).alias("score"))
-        alone = switchhit_report.member_outcomes(data.engine, ds, techniques).select(
-            "system", pl.col("query_id").cast(pl.Int64), "correct", pl.col("score").cast(pl.Float64))
-        outcomes = pl.concat([fused, alone])
-        note = "the lake stores per-query scores of SwitchFuse and the techniques only; other systems: see the table"
-    points = metrics.pr_curve_points(data.engine, outcomes)
-    techniques = [s for s in summary["system"] if s not in ENSEMBLES and not s.startswith("switchhit_")]
-    return charts.pr_curves(points, f"SwitchFuse on {ds}: PR curves", note=note or "dashed: the techniques alone",
-                            dashed=techniques)
+    return charts.pr_curves(points, f"SwitchFuse on {ds}: PR curves", note="dashed: the techniques alone",
+                            dashed=_techniques(summary))
 
 
 def summary_table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFrame, str] | None:
@@ -72,18 +62,19 @@ def summary_table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFr
     summary = _summary(data, ds)
     if summary is None:
         return None
-    frame = significance.with_wilson(summary.drop("accuracy_low", "accuracy_high", strict=False))
-    frame = frame.select("system", "n_queries", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "auc_pr",
-                         "pr0", "rp100", "ep", "f1_max")
+    frame = summary.select("system", "n_queries", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "auc_pr",
+                           "pr0", "rp100", "ep", "f1_max")
     return f"SwitchFuse on {ds}: every system", frame, _settings(summary)
 
 
 def rescue(data: ReportData, datasets: list[str]):  # noqa: ANN201
     (ds,) = datasets
-    decisions = data.rows("switchfuse_decisions", ds)
-    if decisions is None:
+    counts = data.rows("switchfuse_rescue", ds)
+    if counts is None:
         return None
-    counts = fusion.rescue_counts(decisions.select(pl.col("rescue_status").alias("status")))
+    order = {status: i for i, status in enumerate(RESCUE_STATUSES)}
+    counts = counts.sort(pl.col("status").replace_strict(order, default=len(order))).select("status", "n_queries",
+                                                                                            "share")
     return charts.rescue_counts(counts.rename({"status": "kind"}), f"SwitchFuse on {ds}: rescued and lost queries",
                                 note="rescued: every selected technique wrong alone, fusion right; "
                                      "lost: fusion wrong although a selected technique is right")

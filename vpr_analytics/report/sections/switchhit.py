@@ -1,6 +1,7 @@
 """SwitchHit (thesis chapter 4, figs. 4.1, 4.4-4.8): per stored run, the technique chosen per
-query along the query sequence, the share per technique, correct counts vs the members, PR
-curves (posterior as SwitchHit's score) and the McNemar comparison with each member."""
+query along the query sequence (switchhit_decisions), the share per technique, correct counts
+vs the members and the McNemar comparison with each member (switchhit_systems), and PR curves
+with the posterior as SwitchHit's score (pr_curves), all as `vpr switchhit` stored them."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from dataclasses import dataclass
 
 import polars as pl
 
-from ...analytics import metrics, switchhit_report
+from ...analytics.switchhit_report import SYSTEM
 from .. import charts
 from ..data import ReportData
 from ..items import Entry
@@ -28,6 +29,7 @@ class Run:
     techniques: list[str]
     config: dict
     decisions: pl.DataFrame
+    systems: pl.DataFrame | None = None  # switchhit_systems rows (None: stored before they were)
 
     @property
     def label(self) -> str:
@@ -54,20 +56,20 @@ def runs(data: ReportData, ds: str) -> list[Run]:
             continue  # an --all-combinations run: its ranking is printed by the command, not charted
         if data.selected is not None and not set(techniques) <= set(data.selected):
             continue
-        out.append(Run(ds, row["run"], techniques, json.loads(row["config"]), rows.sort("query_id")))
+        systems = data.rows("switchhit_systems", ds, run=row["run"])
+        if systems is None:
+            data.note(f"{ds}: SwitchHit run {row['run']} has no stored comparison with its members (stored by an "
+                      f"older version): run `vpr switchhit -d {ds} -t {','.join(techniques)}` again")
+        out.append(Run(ds, row["run"], techniques, json.loads(row["config"]), rows.sort("query_id"),
+                       None if systems is None else systems.sort("position")))
         if len(out) == MAX_RUNS:
             break
     return out
 
 
-def _members(data: ReportData, run: Run) -> pl.DataFrame:
-    return data.memo(("members", run.dataset, tuple(run.techniques)),
-                     lambda: switchhit_report.member_outcomes(data.engine, run.dataset, run.techniques))
-
-
-def _summary(data: ReportData, run: Run) -> pl.DataFrame:
-    return data.memo(("summary", run.dataset, run.run),
-                     lambda: switchhit_report.switchhit_summary(run.decisions, _members(data, run), run.techniques))
+def compared(data: ReportData, ds: str) -> list[Run]:
+    """The runs of `runs` whose comparison with the members is stored."""
+    return [run for run in runs(data, ds) if run.systems is not None]
 
 
 def pattern(data: ReportData, datasets: list[str]) -> list | None:
@@ -93,50 +95,48 @@ def pattern(data: ReportData, datasets: list[str]) -> list | None:
 
 def share(data: ReportData, datasets: list[str]) -> list | None:
     (ds,) = datasets
-    out = [charts.share_chosen(_summary(data, run).filter(pl.col("system") != switchhit_report.SYSTEM),
+    out = [charts.share_chosen(run.systems.filter(pl.col("system") != SYSTEM),  # type: ignore[union-attr]
                                f"SwitchHit {run.label} on {ds}: share of queries per technique")
-           for run in runs(data, ds)]
+           for run in compared(data, ds)]
     return out or None
 
 
 def correct(data: ReportData, datasets: list[str]) -> list | None:
     (ds,) = datasets
-    out = [charts.correct_counts(_summary(data, run), f"SwitchHit {run.label} on {ds}: correct queries vs members",
-                                 highlight=[switchhit_report.SYSTEM])
-           for run in runs(data, ds)]
+    out = [charts.correct_counts(run.systems, f"SwitchHit {run.label} on {ds}: correct queries vs members",
+                                 highlight=[SYSTEM])
+           for run in compared(data, ds)]
     return out or None
-
-
-def _system_outcomes(data: ReportData, run: Run) -> pl.DataFrame:
-    sh = run.decisions.select(pl.lit(switchhit_report.SYSTEM).alias("system"), pl.col("query_id").cast(pl.Int64),
-                              "correct", pl.col("posterior").cast(pl.Float64).alias("score"))
-    members = _members(data, run).select("system", pl.col("query_id").cast(pl.Int64), "correct",
-                                         pl.col("score").cast(pl.Float64))
-    return pl.concat([members, sh])
 
 
 def pr(data: ReportData, datasets: list[str]) -> list | None:
     (ds,) = datasets
-    out = [charts.pr_curves(metrics.pr_curve_points(data.engine, _system_outcomes(data, run)),
-                            f"SwitchHit {run.label} on {ds}: PR curves", note="SwitchHit's score: its posterior")
-           for run in runs(data, ds)]
+    out = []
+    for run in runs(data, ds):
+        points = data.curves(ds, SYSTEM, run.run)
+        if points is not None:
+            out.append(charts.pr_curves(points, f"SwitchHit {run.label} on {ds}: PR curves",
+                                        note="SwitchHit's score: its posterior"))
     return out or None
+
+
+COMPARISON_COLUMNS = ["system", "n_correct", "accuracy", "accuracy_low", "accuracy_high", "auc_pr", "ep",
+                      "n_first_only", "n_second_only", "z", "p_value", "p_holm", "significant", "z_significant"]
 
 
 def comparison(data: ReportData, datasets: list[str]) -> list | None:
     (ds,) = datasets
     out = []
-    for run in runs(data, ds):
-        table, line = switchhit_report.switchhit_comparison(data.engine, run.decisions, _members(data, run),
-                                                           run.techniques, with_metrics=True)
-        out.append((f"SwitchHit {run.label} on {ds} vs its members (McNemar: first = switchhit)", table,
-                    f"{line}. Settings: {run.settings}."))
+    for run in compared(data, ds):
+        assert run.systems is not None
+        out.append((f"SwitchHit {run.label} on {ds} vs its members (McNemar: first = switchhit)",
+                    run.systems.select(COMPARISON_COLUMNS), f"{run.systems['verdict'][0]}. Settings: {run.settings}."))
     return out or None
 
 
 ENTRIES = [
     Entry("switch-pattern", "switchhit", "the technique SwitchHit chose per query (switchhit_decisions)", pattern),
-    Entry("switch-share", "switchhit", "share of queries per technique of a SwitchHit run", share),
+    Entry("switch-share", "switchhit", "share of queries per technique of a SwitchHit run (switchhit_systems)", share),
     Entry("switchhit-correct", "switchhit", "correct queries of SwitchHit vs its members", correct),
     Entry("switchhit-pr", "switchhit", "PR curves of SwitchHit (posterior) and its members", pr),
     Entry("switchhit-comparison", "switchhit", "SwitchHit vs each member: McNemar, AUC-PR, EP", comparison,

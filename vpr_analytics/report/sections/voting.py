@@ -1,11 +1,11 @@
 """Voting (thesis chapter 6, figs. 6.3-6.7): a radar of correct counts per scheme (the thesis's
-performance bounds), the McNemar Z heat map between schemes, PR curves and the summary table."""
+performance bounds), the McNemar Z heat map between schemes, PR curves and the summary table,
+all as `vpr vote` stored them (vote_summary, vote_pairs, pr_curves)."""
 
 from __future__ import annotations
 
 import polars as pl
 
-from ...analytics import metrics, significance
 from .. import charts, radar
 from ..data import ReportData
 from ..items import Entry
@@ -30,12 +30,6 @@ def _summary(data: ReportData, ds: str) -> pl.DataFrame | None:
 
 def _label(row: dict) -> str:
     return f"{row['n_voters']} voters, K = {row['top_k']}"
-
-
-def _decisions(data: ReportData, ds: str, run: str) -> pl.DataFrame:
-    frame = data.rows("vote_decisions", ds)
-    assert frame is not None
-    return frame.filter(pl.col("run") == run).sort("scheme", "query_id")
 
 
 def _runs(summary: pl.DataFrame) -> list[dict]:
@@ -67,25 +61,18 @@ def correct_radar(data: ReportData, datasets: list[str]):  # noqa: ANN201
                             "correct queries, so close counts stand apart; rings labelled")
 
 
-def _runs_with_decisions(data: ReportData, ds: str) -> list[tuple[dict, pl.DataFrame]]:
-    """Each stored vote run of `ds` with its per-query decisions (none when either table is absent)."""
-    summary = _summary(data, ds)
-    if summary is None or data.rows("vote_decisions", ds) is None:
-        return []
-    return [(row, _decisions(data, ds, row["run"])) for row in _runs(summary)]
-
-
 def mcnemar_heatmap(data: ReportData, datasets: list[str]) -> list | None:
     (ds,) = datasets
+    summary = _summary(data, ds)
+    if summary is None:
+        return None
     out = []
-    for row, decisions in _runs_with_decisions(data, ds):
-        if decisions["scheme"].n_unique() < 2:
+    for row in _runs(summary):
+        pairs = data.rows("vote_pairs", ds, run=row["run"])
+        if pairs is None:
             continue
-        schemes = decisions["scheme"].unique(maintain_order=True).to_list()
-        long = decisions.select(pl.col("scheme").alias("system"), "query_id", "correct")
-        pairs = significance.mcnemar_pairs(data.engine, long, schemes, both_orders=True)
         out.append(charts.heatmap(
-            pairs, row="first", col="second", value="z", diverging=True,
+            pairs.sort("first", "second"), row="first", col="second", value="z", diverging=True,
             title=f"McNemar Z between voting schemes on {ds}, {_label(row)}", row_title="First scheme",
             col_title="Second scheme", value_title="Z (first better > 0)",
             extra_tooltip=[("n_first_only", "quantitative", "only first right"),
@@ -99,12 +86,15 @@ def mcnemar_heatmap(data: ReportData, datasets: list[str]) -> list | None:
 
 def pr(data: ReportData, datasets: list[str]) -> list | None:
     (ds,) = datasets
+    summary = _summary(data, ds)
+    if summary is None:
+        return None
     out = []
-    for row, decisions in _runs_with_decisions(data, ds):
-        outcomes = decisions.select(pl.col("scheme").alias("system"), "query_id", "correct", "score")
-        out.append(charts.pr_curves(metrics.pr_curve_points(data.engine, outcomes),
-                                    f"Voting on {ds}, {_label(row)}: PR curves",
-                                    note="score: the winner's summed confidence / voters"))
+    for row in _runs(summary):
+        points = data.curves(ds, "voting", row["run"])
+        if points is not None:
+            out.append(charts.pr_curves(points, f"Voting on {ds}, {_label(row)}: PR curves",
+                                        note="score: the winner's summed confidence / voters"))
     return out or None
 
 
@@ -115,9 +105,7 @@ def summary_table(data: ReportData, datasets: list[str]) -> list | None:
         return None
     out = []
     for row in _runs(summary):
-        frame = summary.filter(pl.col("run") == row["run"])
-        if frame["accuracy_low"].null_count():  # stored before the intervals were
-            frame = significance.with_wilson(frame.drop("accuracy_low", "accuracy_high"))
+        frame = summary.filter(pl.col("run") == row["run"]).sort("scheme")
         frame = frame.select("scheme", "n_queries", "n_correct", "accuracy", "accuracy_low", "accuracy_high",
                              "auc_pr", "ep", "condorcet_winner_share")
         out.append((f"Voting on {ds}, {_label(row)}", frame, "voters: " + ", ".join(row["techniques"])))
@@ -127,7 +115,7 @@ def summary_table(data: ReportData, datasets: list[str]) -> list | None:
 ENTRIES = [
     Entry("voting-radar", "voting", "correct queries per voting scheme (vote_summary)", correct_radar,
           per_dataset=False),
-    Entry("voting-mcnemar", "voting", "McNemar Z between voting schemes (vote_decisions)", mcnemar_heatmap),
+    Entry("voting-mcnemar", "voting", "McNemar Z between voting schemes (vote_pairs)", mcnemar_heatmap),
     Entry("voting-pr", "voting", "PR curves of the voting schemes", pr),
     Entry("voting-table", "voting", "accuracy, AUC-PR and EP per voting scheme", summary_table, kind="table"),
 ]

@@ -1,0 +1,29 @@
+"""Every setting of the toolkit, declared once (see base.py): analyses.py and ingest.py.
+
+`ALL` lists the settings classes; the CLI's options are generated from them
+(vpr_analytics/cli/options.py), and tests/test_settings.py checks that no default is
+declared anywhere else.
+"""
+
+from __future__ import annotations
+
+from .analyses import (
+    EvidenceSettings,
+    EvidenceTableSettings,
+    FoldSettings,
+    MetricsSettings,
+    MpfSettings,
+    OracleSettings,
+    SwitchFuseSettings,
+    SwitchHitSettings,
+    VoteSettings,
+)
+from .base import Settings, Spec
+from .ingest import GtRequest, ScoresSettings, TutorialSettings, VmeSettings
+
+ALL: tuple[type[Settings], ...] = (
+    FoldSettings, EvidenceSettings, EvidenceTableSettings, SwitchHitSettings, MpfSettings, SwitchFuseSettings,
+    VoteSettings, MetricsSettings, OracleSettings, GtRequest, ScoresSettings, TutorialSettings, VmeSettings,
+)
+
+__all__ = ["ALL", "Settings", "Spec", *[c.__name__ for c in ALL]]

@@ -1,0 +1,120 @@
+"""The settings of every analysis (docs/methods.md §1-7), each declared once.
+
+Parts shared between analyses are classes of their own and are inherited, so a setting
+has one declaration however many analyses use it: `FoldSettings` (k-fold
+cross-validation: SwitchHit, SwitchFuse, MPF, voting's weighted and adaptive schemes,
+the evidence table), `EvidenceSettings` (docs/methods.md §3), `SwitchHitSettings`
+(§4, holds both), `SwitchFuseSettings` (§5: SwitchHit's settings, MPF's and the units),
+`VoteSettings` (§6), `MetricsSettings` (§1), `OracleSettings` (§2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .base import Settings, like, setting
+
+FOLD_ORDERS = ("contiguous", "interleaved", "random")
+LIKELIHOODS = ("bayes", "thesis")
+CALIBRATIONS = ("minmax", "raw")
+EVIDENCES = ("top1", "margin")
+RANKINGS = ("query", "dataset")
+REFERENCES = ("primary", "current")
+ORDERS = ("complementarity", "sequential")
+RECALL_BASES = ("all", "queries")
+ORACLE_METHODS = ("auto", "exhaustive", "greedy")
+MAX_EXHAUSTIVE = 5000  # the oracle's `auto` method: exhaustive up to this many subsets
+
+
+@dataclass(frozen=True)
+class FoldSettings(Settings):
+    """k-fold cross-validation of the queries (docs/methods.md §4)."""
+
+    folds: int = setting(4, "Cross-validation folds K.", low=2)
+    fold_order: str = setting("contiguous", "How queries are split into folds.", choices=FOLD_ORDERS)
+    seed: int = setting(0, "Seed of --fold-order random.")
+
+
+@dataclass(frozen=True)
+class EvidenceSettings(Settings):
+    """The evidence of a technique's top-1 match (docs/methods.md §3)."""
+
+    bins: int = setting(10, "Number of equal bins B of z.", low=1)
+    likelihood: str = setting("bayes", "bayes: smoothed (W_b + alpha)/(W + alpha B); thesis: W_b / X_b.",
+                              choices=LIKELIHOODS)
+    alpha: float = setting(1.0, "Smoothing of the bayes likelihood.", low=0)
+    calibration: str = setting("minmax", "minmax: training min-max, clipped; raw: score clipped to [0, 1].",
+                               choices=CALIBRATIONS)
+    evidence: str = setting("top1", "top1: top-1 score; margin: top-1 minus top-2 score.", choices=EVIDENCES)
+
+
+@dataclass(frozen=True)
+class EvidenceTableSettings(EvidenceSettings, FoldSettings):
+    """`vpr evidence`: the evidence, trained on the whole dataset unless --folds is given."""
+
+    folds: int | None = like(FoldSettings, "folds", default=None,
+                             help="Cross-validation folds K (default: train on the whole dataset).")
+
+
+@dataclass(frozen=True)
+class SwitchHitSettings(EvidenceSettings, FoldSettings):
+    """Every docs/methods.md §3-4 setting of SwitchHit."""
+
+    threshold: float = setting(0.5, "Accept a match if its posterior > theta.", low=0, high=1)
+    ranking: str = setting("query", "How SwitchHit ranks the alternatives: query = by the query's P(C_AB), "
+                                    "dataset = by the training folds' C_BA.", choices=RANKINGS)
+    reference: str = setting("primary", "A in P(C_AB) (and C_BA): the primary, or the current technique.",
+                             choices=REFERENCES)
+    order: str = setting("complementarity", "complementarity: try by the ranking; sequential: try in list order "
+                                            "(thesis Algorithm 1), ignoring --ranking.", choices=ORDERS)
+
+    def evidence_config(self) -> EvidenceSettings:
+        return self.part(EvidenceSettings)
+
+
+@dataclass(frozen=True)
+class MpfSettings(FoldSettings):
+    """MPF: the techniques with the best training-fold accuracy, fused (docs/methods.md §5)."""
+
+    mpf_size: int = setting(3, "How many techniques MPF fuses.", low=1)
+
+
+@dataclass(frozen=True)
+class SwitchFuseSettings(SwitchHitSettings, MpfSettings):
+    """SwitchFuse (docs/methods.md §5): SwitchHit's settings (its order is each unit's), MPF's, the units."""
+
+    order: str = like(SwitchHitSettings, "order", flag="--unit-order",
+                      help="How a unit picks: SwitchHit's ranking, or sequential (the thesis's Algorithm 1, "
+                           "list order).")
+    units: Path | None = setting(None, "TOML file of units (default: the thesis's units, shipped as "
+                                       "vpr_analytics/fusion_units.toml).", kind=Path)
+
+    def switchhit(self) -> SwitchHitSettings:
+        return self.part(SwitchHitSettings)
+
+
+@dataclass(frozen=True)
+class VoteSettings(FoldSettings):
+    """Ballot depth and the cross-validation behind the weighted and adaptive schemes (docs/methods.md §6)."""
+
+    top_k: int = setting(10, "Ballot depth K: each voter ranks its top-K references.", low=1)
+    folds: int = like(FoldSettings, "folds",
+                      help="Cross-validation folds for weighted_* (voter weights) and adaptive (scheme choice).")
+
+
+@dataclass(frozen=True)
+class MetricsSettings(Settings):
+    """The PR metrics' recall denominator (docs/methods.md §1)."""
+
+    recall_base: str = setting("all", "PR recall denominator: all = correct queries (VPR-Bench), queries = "
+                                      "queries with non-empty GT.", choices=RECALL_BASES)
+
+
+@dataclass(frozen=True)
+class OracleSettings(Settings):
+    """The oracle subsets' listing (docs/methods.md §2)."""
+
+    top: int = setting(5, "How many best subsets to list.", short="-n", low=1)
+    method: str = setting("auto", f"auto: exhaustive when C(n, K) <= {MAX_EXHAUSTIVE}, else greedy.",
+                          choices=ORACLE_METHODS)
