@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from tests.conftest import VPRBENCH, require_shared
-from vpr_analytics.extractors.reference_check import build_corridor_lake, compare
+from vpr_analytics.ingest.reference_check import build_corridor_lake, compare
 from vpr_analytics.lake import Lake
 
 

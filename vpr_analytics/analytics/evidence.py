@@ -74,7 +74,7 @@ class EvidenceModel:
     training: pl.DataFrame
 
 
-def evidence_values(engine: Engine, dataset: str, techniques: list[str], evidence: str = "top1") -> pl.DataFrame:
+def evidence_values(engine: Engine, dataset: str, techniques: list[str], evidence: str = EvidenceSettings.evidence) -> pl.DataFrame:
     """SQL evidence/values for `techniques` (checked to exist), every query of the dataset."""
     _choice("--evidence", evidence, EVIDENCES)
     values = engine.sql("evidence/values", dataset=dataset, evidence=evidence)

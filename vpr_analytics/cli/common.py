@@ -81,8 +81,8 @@ def format_option(f: Any) -> Any:
 
 def require_datasets(ctx: Context, names: tuple[str, ...] | list[str]) -> list[str]:
     """The slugs of `names` (each may be comma-separated), each checked, duplicates dropped."""
-    wanted = [p.strip() for n in names for p in str(n).split(",") if p.strip()]
-    return list(dict.fromkeys(require_dataset(ctx, n) for n in wanted))
+    wanted = [p for n in names for p in ([q.strip() for q in str(n).split(",") if q.strip()] or [str(n)])]
+    return list(dict.fromkeys(require_dataset(ctx, n) for n in wanted))  # an empty name: require_dataset says why
 
 
 def with_dataset(frames: list[tuple[str, pl.DataFrame]]) -> pl.DataFrame:

@@ -10,9 +10,10 @@ from ..ingest.core import IngestReport, TechniqueMatrix, ingest
 from ..ingest.protocol import GtRequest
 from ..ingest.readers import read_descriptors
 from ..ingest.top_k import check_top_k
+from ..settings import StorageSettings
 from .common import Context, max_ratio_option, note, pass_ctx
 from .gt_options import gt_request_options, layout_option
-from .options import option
+from .options import option, settings_options
 
 PathArg = click.Path(path_type=Path)
 
@@ -22,11 +23,7 @@ def ingest_group() -> None:
     """Turn precomputed results, descriptors, images or the embedded sample into lake tables."""
 
 
-top_k_option = option(
-    "--top-k", "top_k", type=int, default=None, metavar="K",
-    help="Keep only each query's K best references in `scores` (similarity desc, ties to the lowest "
-         "ref id); outcomes still come from the full matrix, and score_stats keeps each query's "
-         "min/max/count. Default: the full matrix.")
+top_k_option = settings_options(StorageSettings, into=None)  # --top-k K, passed as `top_k`
 
 
 replace_option = option(

@@ -21,7 +21,7 @@ from .layout import LAYOUTS, check_layout, to_query_rows
 from .positions import positions_table
 from .protocol import BuiltGT, GtRequest, build_ground_truth, check_request
 from .readers import finite_or_error, read_matrix, to_similarity
-from .tutorial import mask_soft
+from .tutorial_gt import mask_soft
 
 
 @dataclass

@@ -19,6 +19,8 @@ from ..settings.ingest import GtRequest as GtRequest
 from .ground_truth import GroundTruth
 from .layout import check_gt_queries
 from .positions import Positions, align, gt_from_positions, read_positions
+from .readers import read_ground_truth
+from .tutorial_gt import soft_only
 
 VARIANTS = ("hard", "soft_mask")
 
@@ -97,8 +99,6 @@ def build_ground_truth(req: GtRequest, n_queries: int, n_refs: int, *, scores_la
     `max_ratio` bounds how far a compressed GT array (.npz member, .mat variable) may
     inflate, GThard and GTsoft alike.
     """
-    from .readers import read_ground_truth
-
     check_request(req)
     notes: list[str] = []
     positions = None
@@ -124,8 +124,6 @@ def build_ground_truth(req: GtRequest, n_queries: int, n_refs: int, *, scores_la
     check_gt_queries(gt.n_queries, n_queries, n_refs, str(req.path), scores_layout)
     soft = None
     if req.soft == "mask":
-        from .tutorial import soft_only
-
         assert req.path is not None
         soft = soft_only(req.path, gt.matrix(), n_queries, n_refs, layout=req.layout, scores_layout=scores_layout,
                          max_ratio=max_ratio)

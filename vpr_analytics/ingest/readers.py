@@ -6,20 +6,19 @@ the file's path and the problem; none touches the lake.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pyarrow as pa
 
 from ..errors import VprError
 from ..settings.ingest import ScoresSettings
+from .arrays import boolean_matrix, named_arrays, pick_key
 from .csv_tables import check_ids, first_duplicate, gt_pairs_csv, pivot_long, score_matrix_csv
 from .ground_truth import GroundTruth
 from .layout import LAYOUTS, gt_to_query_rows
-from .matlab import load_mat
-from .safe_pickle import load_npy, load_npz
+from .safe_pickle import load_npy
+from .tutorial_gt import pick_gt_array
 
 MATRIX_SUFFIXES = (".npy", ".npz", ".csv", ".parquet", ".mat")
 ARRAY_SUFFIXES = (".npy", ".npz", ".mat")  # files of named arrays, read by `_array`
@@ -37,27 +36,6 @@ def _existing(path: Path | str, kinds: tuple[str, ...], what: str) -> tuple[Path
     if suffix not in kinds:
         raise VprError(f"{path}: cannot read {what} from a {suffix or 'suffix-less'} file; use {', '.join(kinds)}")
     return path, suffix
-
-
-def pick_key(arrays: Mapping[str, Any], key: str | None, source: Path | str, *, prefer: tuple[str, ...] = ()) -> np.ndarray:
-    """The array named `key`, else the only array, else the first of `prefer` present.
-
-    Only the chosen array is read when `arrays` reads lazily (a .npz archive).
-    """
-    names = sorted(arrays)
-    shown = [n if n.isprintable() else repr(n) for n in names]  # member names are file content: one line
-    if key is not None:
-        if key not in arrays:
-            raise VprError(f"{source}: no array named {key!r}; it holds: {', '.join(shown) or 'nothing'}")
-        return arrays[key]
-    if len(names) == 1:
-        return arrays[names[0]]
-    for name in prefer:
-        if name in arrays:
-            return arrays[name]
-    if not names:
-        raise VprError(f"{source}: holds no arrays")
-    raise VprError(f"{source}: holds several arrays ({', '.join(shown)}); choose one with --key")
 
 
 def _numeric_2d(a: np.ndarray, source: Path | str, what: str) -> np.ndarray:
@@ -189,27 +167,11 @@ def read_ground_truth(path: Path | str, n_queries: int, n_refs: int, *, layout: 
     if suffix == ".npy":
         a = load_npy(path)
     else:
-        from .tutorial import pick_gt_array
-
         a, tutorial = pick_gt_array(path, suffix, key, max_ratio=max_ratio)
     if a.dtype.hasobject:
         return vprbench_ground_truth(a, n_refs, str(path))
     stated = layout if layout is not None else ("rq" if tutorial else scores_layout)
     return _boolean_gt(a, path, n_queries, n_refs, stated, notes if notes is not None else [], scores_layout)
-
-
-def boolean_matrix(a: np.ndarray, path: Path | str) -> np.ndarray:
-    """`a` as a 2-D boolean GT matrix (0/1 or True/False values), else a VprError."""
-    if a.ndim != 2:
-        raise VprError(f"{path}: a ground-truth matrix must be 2-D, got shape {a.shape}")
-    if a.dtype != np.bool_:
-        if a.dtype.hasobject or not np.issubdtype(a.dtype, np.number):
-            raise VprError(f"{path}: neither a boolean GT matrix nor a VPR-Bench [query_id, [ref ids]] array "
-                           f"(dtype {a.dtype}, shape {a.shape})")
-        if not np.isin(a, (0, 1)).all():
-            raise VprError(f"{path}: a ground-truth matrix must hold only 0/1 or True/False values")
-        a = a.astype(bool)
-    return a
 
 
 def _boolean_gt(a: np.ndarray, path: Path, n_queries: int, n_refs: int, layout: str, notes: list[str],
@@ -242,13 +204,6 @@ def read_descriptors(path: Path | str, key: str | None = None, *, max_ratio: flo
     a = _numeric_2d(_array(path, suffix, key, max_ratio), path, "descriptor matrix")
     finite_or_error(a, path, "descriptors")
     return a
-
-
-def named_arrays(path: Path, suffix: str, max_ratio: float | None = None) -> Mapping[str, np.ndarray]:
-    """The arrays of an .npz or .mat file by name, each read (within the bounds) when looked up."""
-    if suffix == ".npz":
-        return load_npz(path, max_ratio=max_ratio)
-    return load_mat(path, max_ratio=max_ratio)
 
 
 def _array(path: Path, suffix: str, key: str | None, max_ratio: float | None) -> np.ndarray:

@@ -13,80 +13,19 @@ file and one or more score files named `S.*` or `S_<technique>.*`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-import numpy as np
 
 from ..errors import VprError
 from ..lake import Lake
 from ..settings.ingest import TutorialSettings
-from .layout import gt_to_query_rows
-from .readers import MATRIX_SUFFIXES, boolean_matrix, named_arrays, pick_key
-
-if TYPE_CHECKING:
-    from .core import IngestReport
-
-HARD, SOFT = "GThard", "GTsoft"
-SOFT_MODES = ("ignore", "mask")
-GT_SUFFIXES = (".npz", ".mat")
-SCORE_KEY = "S"
-
-
-def find_name(arrays: Mapping[str, np.ndarray], name: str, source: Path | str) -> str | None:
-    """`name` itself, else the one struct field of that name (e.g. GT.GThard), else None."""
-    if name in arrays:
-        return name
-    fields = sorted(n for n in arrays if n.rsplit(".", 1)[-1] == name)
-    if len(fields) > 1:
-        raise VprError(f"{source}: several variables hold {name} ({', '.join(fields)}); choose one with --gt-key")
-    return fields[0] if fields else None
-
-
-def pick_gt_array(path: Path, suffix: str, key: str | None, *, max_ratio: float | None = None) -> tuple[np.ndarray, bool]:
-    """The GT array of an .npz / .mat file, and whether the file is in VPR_Tutorial's format.
-
-    `key` names the array (a struct field may be named without its struct, e.g. GTsoft);
-    without it: GThard, else the single array, else `gt`. Only the chosen array is read.
-    """
-    arrays = named_arrays(path, suffix, max_ratio)
-    hard = find_name(arrays, HARD, path)
-    if key is not None:
-        name = find_name(arrays, key, path)
-        return (arrays[name] if name is not None else pick_key(arrays, key, path)), hard is not None
-    if hard is not None:
-        return arrays[hard], True
-    return pick_key(arrays, None, path, prefer=("gt",)), False
-
-
-def soft_only(path: Path, hard: np.ndarray, n_queries: int, n_refs: int, *, layout: str | None,
-              scores_layout: str, max_ratio: float | None = None) -> np.ndarray:
-    """The Q x R pairs in GTsoft but not in `hard` (the Q x R GThard matrix), read from `path`."""
-    suffix = path.suffix.lower()
-    if suffix not in GT_SUFFIXES:
-        raise VprError(f"{path}: --gt-soft mask needs a VPR_Tutorial GT file (.npz or .mat holding {SOFT})")
-    arrays = named_arrays(path, suffix, max_ratio)
-    name = find_name(arrays, SOFT, path)
-    if name is None:
-        shown = ", ".join(sorted(arrays)) or "nothing"
-        raise VprError(f"{path}: --gt-soft mask needs {SOFT}, but the file holds: {shown}")
-    stated = layout if layout is not None else "rq"
-    soft = gt_to_query_rows(boolean_matrix(np.asarray(arrays[name]), f"{path} ({name})"), stated,
-                            n_queries, n_refs, f"{path} ({name})", scores_layout)
-    return soft & ~hard
-
-
-def mask_soft(similarity: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, int]:
-    """`similarity` (Q x R) with the `pairs` set to the minimum of the whole matrix; how many were set."""
-    n = int(pairs.sum())
-    if n == 0:
-        return similarity, 0
-    out = np.array(similarity, copy=True)
-    out[pairs] = similarity.min()
-    return out, n
-
+from .arrays import named_arrays
+from .core import IngestReport
+from .matrices import MatrixFile, ingest_matrix_files
+from .protocol import GtRequest
+from .readers import MATRIX_SUFFIXES
+from .tutorial_gt import GT_SUFFIXES, HARD, SCORE_KEY, SOFT, find_name
+from .tutorial_gt import mask_soft as mask_soft
 
 # --- `vpr ingest tutorial`: locating S and the GT -------------------------------------------------
 
@@ -171,9 +110,6 @@ def ingest_tutorial(lake: Lake, path: Path | str, dataset: str, technique: str |
     the file names `S_<technique>.*`; a plain `S` needs `technique`. `replace_names` and
     `max_ratio` as for `ingest_matrix_files`.
     """
-    from .matrices import MatrixFile, ingest_matrix_files
-    from .protocol import GtRequest
-
     path = Path(path)
     found = locate(path, max_ratio)
     files = []

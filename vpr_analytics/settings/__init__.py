@@ -19,11 +19,16 @@ from .analyses import (
     VoteSettings,
 )
 from .base import Settings, Spec
-from .ingest import GtRequest, ScoresSettings, TutorialSettings, VmeSettings
+from .ingest import GtRequest, ScoresSettings, StorageSettings, TutorialSettings, VmeSettings
 
 ALL: tuple[type[Settings], ...] = (
     FoldSettings, EvidenceSettings, EvidenceTableSettings, SwitchHitSettings, MpfSettings, SwitchFuseSettings,
-    VoteSettings, MetricsSettings, OracleSettings, GtRequest, ScoresSettings, TutorialSettings, VmeSettings,
+    VoteSettings, MetricsSettings, OracleSettings, GtRequest, ScoresSettings, StorageSettings, TutorialSettings,
+    VmeSettings,
 )
 
-__all__ = ["ALL", "Settings", "Spec", *[c.__name__ for c in ALL]]
+__all__ = [
+    "ALL", "EvidenceSettings", "EvidenceTableSettings", "FoldSettings", "GtRequest", "MetricsSettings", "MpfSettings",
+    "OracleSettings", "ScoresSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
+    "SwitchHitSettings", "TutorialSettings", "VmeSettings", "VoteSettings",
+]

@@ -1,8 +1,8 @@
 """The settings of the ingest front ends that state a matrix's orientation and how the GT is
 built (docs/methods.md §11), each declared once: `GtRequest` (every GT option of `ingest
 matrix` and `ingest descriptors`; positions and radius on `ingest images` too),
-`ScoresSettings` (the score matrix's layout), `TutorialSettings` and `VmeSettings` (the
-same settings with the defaults of those formats).
+`ScoresSettings` (the score matrix's layout), `StorageSettings` (top-K storage),
+`TutorialSettings` and `VmeSettings` (the same settings with the defaults of those formats).
 """
 
 from __future__ import annotations
@@ -60,6 +60,16 @@ class ScoresSettings(Settings):
 
     layout: str = setting("qr", "Orientation of the score matrix, stated, never guessed: qr = rows are queries, "
                                 "rq = rows are references (VPR_Tutorial's S = DB x Q).")
+
+
+@dataclass(frozen=True)
+class StorageSettings(Settings):
+    """How much of a score matrix the lake keeps (docs/methods.md §8)."""
+
+    top_k: int | None = setting(
+        None, "Keep only each query's K best references in `scores` (similarity desc, ties to the lowest ref id); "
+              "outcomes still come from the full matrix, and score_stats keeps each query's min/max/count. "
+              "Default: the full matrix.", kind=int, low=1, metavar="K")
 
 
 @dataclass(frozen=True)

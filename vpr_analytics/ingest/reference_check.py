@@ -1,6 +1,7 @@
-"""Our extractors against VPR-Bench's own outputs on the same images (Corridor).
+"""Our extractors against VPR-Bench's own outputs on the same images (Corridor): an ingest of both
+into one lake, compared (it lives with the ingest, above the extractors it checks).
 
-`python -m vpr_analytics.extractors.reference_check [--lake DIR]` ingests Corridor's
+`python -m vpr_analytics.ingest.reference_check [--lake DIR]` ingests Corridor's
 images with our hog (both presets) and cohog, and VPR-Bench's precomputed HOG and CoHOG
 matrices under the ids `vprbench_hog` / `vprbench_cohog`, into one lake, then prints
 for each pair: both accuracies, the share of queries with the same top-1 reference and
@@ -18,6 +19,9 @@ import polars as pl
 from ..datasets.registry import get_entry
 from ..engine import Engine
 from ..lake import Lake
+from .core import existing_ground_truth, ingest
+from .images import ingest_images
+from .vprbench import MATCHES_FILE, read_precomputed
 
 PAIRS = (("hog", "vprbench_hog"), ("hog_vprbench", "vprbench_hog"), ("cohog", "vprbench_cohog"))
 VPRBENCH_FOLDERS = {"vprbench_hog": "HOG", "vprbench_cohog": "CoHOG"}
@@ -63,14 +67,8 @@ def compare(lake_root: Path, dataset: str, pairs: tuple[tuple[str, str], ...] = 
 
 def build_corridor_lake(lake: Lake, vprbench_root: Path, *, progress: bool = False) -> None:
     """Corridor with our hog, hog_vprbench, cohog and VPR-Bench's HOG and CoHOG (prefixed ids)."""
-    from ..ingest.core import ingest
-    from ..ingest.images import ingest_images
-    from ..ingest.vprbench import MATCHES_FILE, read_precomputed
-
     report, _ = ingest_images(lake, get_entry("corridor"), vprbench_root / "datasets",
                               ["hog", "hog_vprbench", "cohog"], progress=progress)
-    from ..ingest.core import existing_ground_truth
-
     gt = existing_ground_truth(lake, report.dataset)
     assert gt is not None
     theirs = []
