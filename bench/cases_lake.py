@@ -22,7 +22,7 @@ import time
 from collections.abc import Iterator
 
 from vpr_analytics import verify
-from vpr_analytics.cli.pipeline import run_analyses
+from vpr_analytics.pipeline import run_analyses
 from vpr_analytics.lake import Lake
 
 from . import lakeio

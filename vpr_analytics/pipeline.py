@@ -207,14 +207,15 @@ def analysis_steps(lake: Lake | Path, dataset: str, techniques: list[str], switc
     if len(techniques) < 2:
         note(f"dataset {dataset} has one technique ({', '.join(techniques)}): only its metrics are computed")
         return [*steps, board]
+    def oracle_step(size: int) -> Callable[[Engine, Lake], Any]:
+        return lambda e, lk: run_oracle(e, lk, dataset, size, techniques, OracleSettings(top=1), wait=wait)
+
     every = lake.partition_values("techniques", "technique", dataset=dataset)
     only = None if sorted(techniques) == every else techniques
     steps += [
         Step("complementarity", lambda e, lk: run_complementarity(e, lk, dataset, only, wait=wait)),
         Step("mcnemar", lambda e, lk: run_mcnemar(e, lk, dataset, techniques, every, wait=wait)),
-        *[Step(f"oracle size {k}", lambda e, lk, k=k: run_oracle(e, lk, dataset, k, techniques,
-                                                                 OracleSettings(top=1), wait=wait))
-          for k in ORACLE_SIZES if k <= len(techniques)],
+        *[Step(f"oracle size {k}", oracle_step(k)) for k in ORACLE_SIZES if k <= len(techniques)],
     ]
     combo = switchhit
 
@@ -235,8 +236,11 @@ def sweep_steps(lake: Lake, dataset: str, *, wait: bool = True) -> list[Step]:
 
     with Engine(lake.root) as engine:
         support = sweep_support(engine, dataset)
-    return [Step(f"sweep {protocol}", lambda e, lk, p=protocol: run_sweep(e, lk, dataset, p, DEFAULT_VALUES[p],
-                                                                         wait=wait), optional=True)
+
+    def sweep(protocol: str) -> Callable[[Engine, Lake], Any]:
+        return lambda e, lk: run_sweep(e, lk, dataset, protocol, DEFAULT_VALUES[protocol], wait=wait)
+
+    return [Step(f"sweep {protocol}", sweep(protocol), optional=True)
             for protocol, why in support.items() if why is None]
 
 

@@ -26,6 +26,7 @@ from ..settings.analyses import MpfSettings, VoteSettings
 from .catalog import dataset_techniques
 
 VoteConfig = VoteSettings  # ballot depth and folds (docs/methods.md §6), declared in vpr_analytics/settings/
+DEFAULT_TOP_K = VoteSettings.top_k
 
 THESIS_SCHEMES = ("plurality", "borda", "condorcet", "contingent", "irv")
 EXTRA_SCHEMES = ("weighted_plurality", "weighted_borda", "adaptive")

@@ -53,7 +53,7 @@ class EvidenceSettings(Settings):
 class EvidenceTableSettings(EvidenceSettings, FoldSettings):
     """`vpr evidence`: the evidence, trained on the whole dataset unless --folds is given."""
 
-    folds: int | None = like(FoldSettings, "folds", default=None,
+    folds: int | None = like(FoldSettings, "folds", default=None,  # type: ignore[assignment]
                              help="Cross-validation folds K (default: train on the whole dataset).")
 
 

@@ -103,7 +103,7 @@ def share(data: ReportData, datasets: list[str]) -> list | None:
 
 def correct(data: ReportData, datasets: list[str]) -> list | None:
     (ds,) = datasets
-    out = [charts.correct_counts(run.systems, f"SwitchHit {run.label} on {ds}: correct queries vs members",
+    out = [charts.correct_counts(run.systems, f"SwitchHit {run.label} on {ds}: correct queries vs members",  # type: ignore[arg-type]
                                  highlight=[SYSTEM])
            for run in compared(data, ds)]
     return out or None
