@@ -231,6 +231,7 @@ def test_sigkill_while_writing_a_report(tmp_path):
     root = tmp_path / "lake"
     assert run_writer(root, 1) == 0
     out = tmp_path / "reports" / "d.html"
+    assert run_vpr(root, ["metrics", "-d", "d"]) == 0  # the report shows stored results
     argv = ["report", "-d", "d", "--out", str(out)]
     assert run_vpr(root, argv) == 0
     first = out.read_bytes()

@@ -21,6 +21,7 @@ from vpr_analytics.pipeline import run_analyses
 from vpr_analytics.report.build import build_sections, write_report
 from vpr_analytics.report.data import ReportData
 from vpr_analytics.report.items import TableItem
+from vpr_analytics.runs.pairs import run_bounds
 from vpr_analytics.schema import schema
 
 DATASETS = ["corridor", "spedtest"]
@@ -37,6 +38,8 @@ def analysed_copy(real_lake: Lake, target: Path) -> Lake:
                     tx.replace(table, dataset=ds)
     for ds in DATASETS:
         run_analyses(target, ds)
+    with Engine(target) as engine:  # the one analysis over both datasets: the bounds of C_BA
+        run_bounds(engine, copy, DATASETS)
     return Lake(target)
 
 

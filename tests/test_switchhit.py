@@ -131,7 +131,7 @@ def check_against_reference(got: pl.DataFrame, want: list[dict]) -> None:
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=techniques_data(), cfg=CONFIGS)
 def test_matches_reference(tmp_path, data, cfg):
-    cfg.folds = min(cfg.folds, len(data["t0"]))
+    cfg = dataclasses.replace(cfg, folds=min(cfg.folds, len(data["t0"])))  # settings are frozen
     techs = list(data)
     with outcome_engine(tmp_path, data) as eng:
         got = switchhit_decisions(eng, "toy", techs, cfg)
@@ -156,7 +156,7 @@ def test_each_variant_matches_reference(tmp_path, variant, data, theta):
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=techniques_data(2, 4), cfg=CONFIGS)
 def test_invariants(tmp_path, data, cfg):
-    cfg.folds = min(cfg.folds, len(data["t0"]))
+    cfg = dataclasses.replace(cfg, folds=min(cfg.folds, len(data["t0"])))  # settings are frozen
     techs = list(data)
     with outcome_engine(tmp_path, data) as eng:
         zero = switchhit_decisions(eng, "toy", techs, dataclasses.replace(cfg, threshold=0.0))

@@ -78,6 +78,8 @@ def switchhit_command(ctx: Context, dataset: str, techniques: str | None, settin
     techs = _techniques(ctx, ds, techniques, minimum=2)
     run = run_switchhit(ctx.engine, ctx.lake, ds, techs, settings, save=save, wait=not ctx.no_wait,
                         with_metrics=compare)
+    for text in run.notes:
+        note(text)
     if show_decisions:
         emit(run.decisions, fmt)
     elif pr_curve:

@@ -1,7 +1,7 @@
 """The report's only access to results: the lake's result tables.
 
 The rule: the report reads only stored results. A section shows rows of the result tables
-the analyses wrote (technique_metrics, pr_curves, complementarity_pairs,
+the analyses wrote (technique_metrics, pr_curves, switchfuse_pr_curves, complementarity_pairs,
 complementarity_bounds, oracle_subsets, protocol_sweep, switchhit_runs/_decisions/_systems,
 switchfuse_*, vote_summary/_decisions/_pairs, leaderboard), or pure display transforms of
 them (filters, joins, pivots, sorting, thinning, a pair's mirror image); it never calls

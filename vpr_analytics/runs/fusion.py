@@ -13,7 +13,7 @@ from ..analytics.units import load_units
 from ..engine import Engine
 from ..lake import Lake
 from ..settings import SwitchFuseSettings
-from .common import curves_result, notes_of_warnings, pr_curve_rows
+from .common import notes_of_warnings, pr_curve_rows
 
 FAMILY = "switchfuse"
 
@@ -51,7 +51,8 @@ class SwitchFuseRun:
 def run_switchfuse(engine: Engine, lake: Lake, dataset: str, settings: SwitchFuseSettings = SwitchFuseSettings(), *,
                    wait: bool = True) -> SwitchFuseRun:
     """SwitchFuse and its comparisons (docs/methods.md §5), stored: the switchfuse_* tables, the
-    systems' PR curves and the rescue counts, in one transaction (replacing the dataset's run)."""
+    systems' PR curves (switchfuse_pr_curves) and the rescue counts, in one transaction
+    (replacing the dataset's run)."""
     settings.validate()
     units, source = load_units(settings.units)
     notes: list[str] = []
@@ -60,6 +61,6 @@ def run_switchfuse(engine: Engine, lake: Lake, dataset: str, settings: SwitchFus
     curves = pr_curve_rows(engine, dataset, FAMILY, result.run,
                            result.system_outcomes.select("system", "query_id", "correct", "score"))
     rescue = fusion.rescue_counts(result.rescue).with_columns(pl.lit(dataset).alias("dataset"))
-    write_switchfuse(lake, result, wait=wait, extra=[curves_result(curves, dataset, FAMILY),
+    write_switchfuse(lake, result, wait=wait, extra=[("switchfuse_pr_curves", curves.drop("family"), {"dataset": dataset}),
                                                       ("switchfuse_rescue", rescue, {"dataset": dataset})])
     return SwitchFuseRun(result, [*result.notes, *notes])

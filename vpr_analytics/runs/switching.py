@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field
 
 import polars as pl
 
@@ -20,7 +21,7 @@ from ..analytics.switchhit_report import (
 from ..engine import Engine
 from ..lake import Lake
 from ..settings import SwitchHitSettings
-from .common import curves_result, pr_curve_rows
+from .common import curves_result, notes_of_warnings, pr_curve_rows
 
 SYSTEM_COLUMNS = ["dataset", "run", "position", "system", "n_correct", "accuracy", "accuracy_low", "accuracy_high",
                   "share_chosen", "auc_pr", "ep", "n_first_only", "n_second_only", "z", "p_value", "p_holm",
@@ -36,6 +37,7 @@ class SwitchHitRun:
     members: pl.DataFrame  # each member alone: system, query_id, correct, score
     comparison: pl.DataFrame  # SwitchHit vs each member (switchhit_comparison)
     verdict: str  # the one-line verdict on the best member
+    notes: list[str] = field(default_factory=list)  # undefined metrics of the comparison (with_metrics)
 
     @property
     def summary(self) -> pl.DataFrame:
@@ -52,8 +54,12 @@ def run_switchhit(engine: Engine, lake: Lake, dataset: str, techniques: list[str
     settings.validate()
     decisions = switchhit_decisions(engine, dataset, techniques, settings)
     members = member_outcomes(engine, dataset, techniques)
-    comparison, verdict = switchhit_comparison(engine, decisions, members, techniques,
-                                               with_metrics=with_metrics or save)
+    notes: list[str] = []
+    with notes_of_warnings(notes):
+        if not with_metrics:  # AUC-PR and EP only for the stored table: its NaN are no news to the user
+            warnings.simplefilter("ignore")
+        comparison, verdict = switchhit_comparison(engine, decisions, members, techniques,
+                                                   with_metrics=with_metrics or save)
     run = None
     if save:
         run = run_id(techniques, settings)
@@ -67,7 +73,7 @@ def run_switchhit(engine: Engine, lake: Lake, dataset: str, techniques: list[str
         save_decisions(lake, dataset, decisions, techniques, settings, run=run, wait=wait, extra=[
             ("switchhit_systems", systems, {"dataset": dataset, "run": run}),
             curves_result(curves, dataset, SYSTEM, run)])
-    return SwitchHitRun(dataset, run, techniques, decisions, members, comparison, verdict)
+    return SwitchHitRun(dataset, run, techniques, decisions, members, comparison, verdict, notes)
 
 
 def run_switchhit_combinations(engine: Engine, lake: Lake, dataset: str, techniques: list[str], size: int,

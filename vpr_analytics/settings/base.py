@@ -46,6 +46,7 @@ class Spec:
     short: str | None = None
     metavar: str | None = None
     secondary: str | None = None  # a flag's "off" spelling, e.g. --no-save
+    meaning: str | None = None  # what the number counts, named in a range error ("at least 1 (...)")
 
     def check(self, value: Any) -> None:
         """Raise VprError when `value` is not a valid value of this setting."""
@@ -87,7 +88,8 @@ class Spec:
             if self.low is not None and self.high is not None:
                 raise VprError(f"{self.flag} must be in [{_num(self.low)}, {_num(self.high)}], got {value!r}")
             if self.kind is int and self.low is not None:
-                raise VprError(f"{self.flag} must be at least {_num(self.low)}, got {value!r}")
+                what = f" ({self.meaning})" if self.meaning else ""
+                raise VprError(f"{self.flag} must be at least {_num(self.low)}{what}, got {value!r}")
             raise VprError(f"{self.flag} must be {what}{self._range()}, got {value!r}")
 
 
@@ -106,7 +108,7 @@ def _num(x: float) -> str:
 def setting(default: Any, help: str, *, kind: type | None = None, flag: str | None = None,  # noqa: A002
             choices: tuple[str, ...] | None = None, low: float | None = None, high: float | None = None,
             finite: bool = True, short: str | None = None, metavar: str | None = None,
-            secondary: str | None = None) -> Any:
+            secondary: str | None = None, meaning: str | None = None) -> Any:
     """A dataclass field declaring one setting: its default (None makes it optional), help and checks.
 
     `flag` defaults to the field name with dashes (`top_k` -> `--top-k`; set when the field
@@ -119,7 +121,7 @@ def setting(default: Any, help: str, *, kind: type | None = None, flag: str | No
     if kind not in KINDS:
         raise TypeError(f"a setting is one of {KINDS}, not {kind}")
     spec = Spec(help=help, kind=kind, flag=flag or "", choices=choices, low=low, high=high, optional=default is None,
-                finite=finite, short=short, metavar=metavar, secondary=secondary)
+                finite=finite, short=short, metavar=metavar, secondary=secondary, meaning=meaning)
     return dataclasses.field(default=default, metadata={SPEC: spec})
 
 

@@ -69,7 +69,8 @@ class StorageSettings(Settings):
     top_k: int | None = setting(
         None, "Keep only each query's K best references in `scores` (similarity desc, ties to the lowest ref id); "
               "outcomes still come from the full matrix, and score_stats keeps each query's min/max/count. "
-              "Default: the full matrix.", kind=int, low=1, metavar="K")
+              "Default: the full matrix.", kind=int, low=1, metavar="K",
+        meaning="the number of best references kept per query")
 
 
 @dataclass(frozen=True)

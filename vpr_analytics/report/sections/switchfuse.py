@@ -1,6 +1,6 @@
 """SwitchFuse (thesis chapter 5, figs. 5.4-5.7, 5.9): correct counts and PR curves of SwitchFuse
 vs SwitchHit per unit and on the union, MPF, fuse-all and the techniques; the rescue counts;
-all as `vpr switchfuse` stored them (switchfuse_summary, pr_curves, switchfuse_rescue)."""
+all as `vpr switchfuse` stored them (switchfuse_summary, switchfuse_pr_curves, switchfuse_rescue)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,6 @@ SECTION = ("switchfuse", "SwitchFuse",
            "normalised similarities (docs/methods.md §5). Compared with SwitchHit, MPF (best 3 of the training folds fused), "
            "fusing all the units' techniques, and each technique alone.")
 ENSEMBLES = ("switchfuse", "mpf", "fuse_all", "switchhit_union")
-FAMILY = "switchfuse"
 
 
 def _summary(data: ReportData, ds: str) -> pl.DataFrame | None:
@@ -47,12 +46,13 @@ def _techniques(summary: pl.DataFrame) -> list[str]:
 
 
 def pr(data: ReportData, datasets: list[str]):  # noqa: ANN201
-    """Every system's curve, as the run stored them (pr_curves)."""
+    """Every system's curve, as the run stored them (switchfuse_pr_curves)."""
     (ds,) = datasets
     summary = _summary(data, ds)
-    points = data.curves(ds, FAMILY)
+    points = data.rows("switchfuse_pr_curves", ds)
     if summary is None or points is None:
         return None
+    points = points.sort("system", "point").select("system", "threshold", "precision", "recall")
     return charts.pr_curves(points, f"SwitchFuse on {ds}: PR curves", note="dashed: the techniques alone",
                             dashed=_techniques(summary))
 
