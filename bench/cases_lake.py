@@ -22,8 +22,8 @@ import time
 from collections.abc import Iterator
 
 from vpr_analytics import verify
-from vpr_analytics.pipeline import run_analyses
 from vpr_analytics.lake import Lake
+from vpr_analytics.pipeline import run_analyses
 
 from . import lakeio
 from .data import spedtest_lake
