@@ -91,6 +91,12 @@ def with_dataset(frames: list[tuple[str, pl.DataFrame]]) -> pl.DataFrame:
     return pl.concat(out, how="vertical_relaxed")
 
 
+def per_dataset(frames: list[tuple[str, pl.DataFrame]]) -> pl.DataFrame:
+    """What a command given one or several -d prints: one dataset's rows as ever, several
+    datasets' rows with a `dataset` column first."""
+    return frames[0][1] if len(frames) == 1 else with_dataset(frames)
+
+
 def require_dataset(ctx: Context, name: str) -> str:
     """The slug of `name`, after checking the lake holds that dataset."""
     ds = slugify(name, "dataset")

@@ -18,6 +18,7 @@ from .common import (
     format_option,
     note,
     pass_ctx,
+    per_dataset,
     require_datasets,
     require_techniques,
     with_dataset,
@@ -108,7 +109,7 @@ def oracle_command(ctx: Context, datasets: tuple[str, ...], size: int, settings:
         if run.greedy_note:
             note(f"{ds}: {run.greedy_note}" if len(datasets) > 1 else run.greedy_note)
         frames.append((ds, run.table.select(oracle.COLUMNS)))
-    shown = frames[0][1] if len(frames) == 1 else with_dataset(frames)
+    shown = per_dataset(frames)
     emit(shown, fmt, title=f"oracle subsets of size {size} on {', '.join(ds for ds, _ in frames)}")
 
 

@@ -18,16 +18,11 @@ from .common import (
     format_option,
     note,
     pass_ctx,
+    per_dataset,
     require_datasets,
     require_techniques,
-    with_dataset,
 )
 from .options import dataset_option, option, save_option, settings_options, technique_option
-
-
-def _shown(frames: list[tuple[str, pl.DataFrame]]) -> pl.DataFrame:
-    """One dataset's rows as they are; several datasets' with a `dataset` column first."""
-    return frames[0][1] if len(frames) == 1 else with_dataset(frames)
 
 
 @click.command("metrics")
@@ -55,7 +50,7 @@ def metrics_command(ctx: Context, datasets: tuple[str, ...], techniques: tuple[s
         for text in run.notes:
             note(text)
         frames.append((ds, run.table.filter(pl.col("technique").is_in(chosen[ds]))))
-    emit(_shown(frames), fmt, title=f"metrics of {', '.join(dss)} (recall base {settings.recall_base})")
+    emit(per_dataset(frames), fmt, title=f"metrics of {', '.join(dss)} (recall base {settings.recall_base})")
 
 
 @click.command("pr-curve")
@@ -79,7 +74,7 @@ def pr_curve_command(ctx: Context, datasets: tuple[str, ...], technique: str, se
         for text in notes:
             note(text)
         frames.append((ds, points.rename({"system": "technique"})))
-    emit(_shown(frames), fmt, title=f"PR curve of {tech} on {', '.join(ds for ds, _ in frames)}")
+    emit(per_dataset(frames), fmt, title=f"PR curve of {tech} on {', '.join(ds for ds, _ in frames)}")
 
 
 def sweep_command(ctx: Context, dss: list[str], chosen: dict[str, list[str]], spec: str, save: bool, fmt: str) -> None:
@@ -93,7 +88,7 @@ def sweep_command(ctx: Context, dss: list[str], chosen: dict[str, list[str]], sp
         value = pl.col("value").cast(pl.Int64) if protocol == "tolerance" else pl.col("value")
         frames.append((ds, frame.filter(pl.col("technique").is_in(chosen[ds]))
                        .select("technique", value.alias(protocol), "r_at_1", "r_at_5")))
-    emit(_shown(frames), fmt, title=f"R@1 and R@5 of {', '.join(dss)} by {protocol} ({UNITS[protocol]}), "
+    emit(per_dataset(frames), fmt, title=f"R@1 and R@5 of {', '.join(dss)} by {protocol} ({UNITS[protocol]}), "
                                     "from the stored top-5 lists")
 
 

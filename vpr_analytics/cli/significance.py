@@ -9,7 +9,7 @@ from __future__ import annotations
 import click
 
 from ..runs.pairs import run_mcnemar
-from .common import Context, emit, format_option, pass_ctx, require_datasets, require_techniques, with_dataset
+from .common import Context, emit, format_option, pass_ctx, per_dataset, require_datasets, require_techniques
 from .options import dataset_option, save_option, technique_option
 
 
@@ -33,7 +33,7 @@ def mcnemar_command(ctx: Context, datasets: tuple[str, ...], techniques: tuple[s
         every = require_techniques(ctx, ds, None)
         chosen = require_techniques(ctx, ds, techniques) if techniques else every
         frames.append((ds, run_mcnemar(ctx.engine, ctx.lake, ds, chosen, every, save=save, wait=not ctx.no_wait)))
-    shown = frames[0][1] if len(frames) == 1 else with_dataset(frames)
+    shown = per_dataset(frames)
     emit(shown, fmt, title=f"McNemar on {', '.join(ds for ds, _ in frames)}: each pair once, first = the better; "
                            "significant = p_holm < 0.05")
 
