@@ -16,6 +16,7 @@ from vpr_analytics.analytics.evidence import EvidenceConfig, evidence_table, saf
 from vpr_analytics.cli.main import cli
 from vpr_analytics.engine import Engine
 from vpr_analytics.errors import VprError
+from vpr_analytics.lake import Lake
 
 
 def outcome_frame(data: dict[str, list[ref.Row]], dataset: str = "toy") -> pl.DataFrame:
@@ -28,11 +29,12 @@ def outcome_frame(data: dict[str, list[ref.Row]], dataset: str = "toy") -> pl.Da
                                       "correct": pl.Boolean, "first_correct_rank": pl.Int32})
 
 
-def outcome_engine(root: Path, data: dict[str, list[ref.Row]]) -> Engine:
-    """An engine whose `outcomes` view is the given rows (a registered frame shadows the lake's)."""
-    engine = Engine(root)
-    engine.register("outcomes", outcome_frame(data))
-    return engine
+def outcome_engine(root: Path, data: dict[str, list[ref.Row]], dataset: str = "toy") -> Engine:
+    """An engine over a lake whose `outcomes` table holds the given rows (replacing the dataset's)."""
+    with Lake(root).transaction() as tx:
+        tx.replace("outcomes", dataset=dataset)
+        tx.write("outcomes", outcome_frame(data, dataset))
+    return Engine(root)
 
 
 def rows(scores: list[float], correct: list[bool], top2: list[float | None] | None = None) -> list[ref.Row]:

@@ -1,12 +1,34 @@
-"""Engine: the one place that runs SQL, over views named after the lake's tables."""
+"""Engine: the one place that runs SQL, over views named after the lake's tables.
+
+`Engine` is the interface every engine implements (a base class, as sqlmesh's engine
+adapters share one): DuckDB on this machine (`DuckDBEngine`, what `Engine(root)` opens, as
+`pathlib.Path(...)` opens the platform's path) and Apache Spark (`engine_spark.SparkEngine`).
+Each names its SQL dialect (`dialect`, "duckdb" or "spark"). The analytics code sees only
+the public part:
+
+- `sql(name, inputs={...}, **params)` runs the statistic sql/<name>.sql (polars frame;
+  `arrow(...)` for Arrow). Its declared inputs (`-- input:` lines) are bound, for this one
+  statement, to the frames given, and a call must supply exactly the inputs it declares;
+- `pipeline(name)` composes several statistics into CTE queries (vpr_analytics/sqlpipeline.py);
+- `query(text, params)` runs ad hoc SQL (the user's, or a catalog lookup);
+- `register(name, frame)` exposes a frame to ad hoc SQL, refused for the name of a lake
+  table, a derived view or any statistic's declared input (those are bound per statement).
+
+An engine implements the primitives the pipeline composes with: `_render` (a statistic's
+text in its dialect), `_alias` (a CTE reading a temporary table), `_execute` (run a
+statement), `_create` (a temporary table from a statement), `_put` (a temporary table from
+a frame), `_columns` and `_drop`. Values are always bound parameters, never spliced.
+"""
 
 from __future__ import annotations
 
 import logging
 import os
 import time
+from collections.abc import Mapping
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import duckdb
 import polars as pl
@@ -17,10 +39,13 @@ from .errors import VprError
 from .lake import Lake
 from .readonly import Reads
 from .schema import all_schemas
+from .sqlpipeline import Pipeline, to_polars
 from .verify import Verifier
 from .views import derived_views, view_sql, with_derived
 
 THREADS_ENV = "VPR_THREADS"
+
+log = logging.getLogger("vpr_analytics.sql")
 
 
 def default_threads() -> int | None:
@@ -32,8 +57,6 @@ def default_threads() -> int | None:
         raise VprError(f"{THREADS_ENV}={raw!r}: the thread count must be a positive integer")
     return int(raw)
 
-log = logging.getLogger("vpr_analytics.sql")
-
 
 class SqlError(VprError):
     """A query failed; carries the statistic's name and the SQL text that failed."""
@@ -43,16 +66,125 @@ class SqlError(VprError):
         self.sql = sql
 
 
-class Engine:
-    """Runs the named statistics of sql/ and ad hoc SQL against a lake.
+@cache
+def declared_input_names() -> frozenset[str]:
+    """Every name some statistic of sql/ declares as an input."""
+    return frozenset(i for name in sqlfiles.available() for i in sqlfiles.load(name).inputs)
 
-    `engine.sql("metrics/pr_curve", dataset="spedtest")` returns a polars DataFrame;
-    `engine.query("select ...")` runs ad hoc SQL. Values are always bound parameters.
+
+class Engine:
+    """The engine interface (see the module docstring); `Engine(root)` opens a DuckDBEngine."""
+
+    dialect: ClassVar[str] = ""
+    root: Path | str
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Engine:
+        return super().__new__(DuckDBEngine if cls is Engine else cls)
+
+    # -- what analytics call --------------------------------------------------------------------
+
+    def arrow(self, name: str, /, *, inputs: Mapping[str, pl.DataFrame | pa.Table] | None = None,
+              **params: Any) -> pa.Table:
+        """Run the statistic `name` (a file under sql/) with its declared parameters and inputs."""
+        stat = sqlfiles.load(name)
+        stat.check_params(params)
+        stat.check_inputs(inputs or {})
+        with Pipeline(self, "sql", debug=False) as p:
+            for input_name, frame in (inputs or {}).items():
+                p.frame(input_name, frame)
+            p.step("result", name, **params)
+            return p.fetch_arrow("result")[0]
+
+    def sql(self, name: str, /, *, inputs: Mapping[str, pl.DataFrame | pa.Table] | None = None,
+            **params: Any) -> pl.DataFrame:
+        """`arrow(...)` as a polars DataFrame."""
+        return to_polars(self.arrow(name, inputs=inputs, **params))
+
+    def pipeline(self, name: str, *, debug: bool | None = None) -> Pipeline:
+        """A pipeline of named SQL steps on this engine (vpr_analytics/sqlpipeline.py)."""
+        return Pipeline(self, name, debug=debug)
+
+    def query(self, text: str, params: dict[str, Any] | None = None) -> pl.DataFrame:
+        """Run ad hoc SQL (the user's, or a composed query), written in DuckDB's dialect."""
+        raise NotImplementedError
+
+    def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
+        """Expose an in-memory table to ad hoc SQL under `name` (replacing a previous one)."""
+        self._check_register(name)
+        self._put(name, data.to_arrow() if isinstance(data, pl.DataFrame) else data)
+
+    def verify_reads(self, reads: Reads) -> None:
+        """Verify the lake files a checked ad hoc query reads (`vpr sql`), where the engine can."""
+
+    def restrict_to_lake(self) -> None:
+        """Refuse ad hoc SQL that reads files outside the lake, where the engine can."""
+
+    def relation_names(self) -> frozenset[str]:
+        """The lake's table names and the derived views: what a pipeline step may not be called."""
+        return frozenset(all_schemas()) | frozenset(n for n, _ in derived_views())
+
+    def refresh(self) -> None:
+        """(Re)create the views over the lake's current snapshot."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Engine:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _check_register(self, name: str) -> None:
+        if name in self.relation_names():
+            raise VprError(f"cannot register an in-memory table as {name!r}: that is the name of a lake table "
+                           "or derived view")
+        if name in declared_input_names():
+            raise VprError(f"cannot register an in-memory table as {name!r}: statistics declare it as an input, "
+                           "which is bound per statement (engine.sql(..., inputs={...}) or a pipeline step)")
+
+    # -- the primitives a pipeline composes with ------------------------------------------------
+
+    def _render(self, statistic: str, text: str, renames: dict[str, str]) -> str:
+        """The statistic's SQL `text` (DuckDB's, parameters renamed by `renames`) in this
+        engine's dialect (a dialect override of the statistic, renamed alike, where there is one)."""
+        raise NotImplementedError
+
+    def _alias(self, name: str, table: str) -> str:
+        """A CTE definition `name AS (...)` reading the temporary table `table`."""
+        raise NotImplementedError
+
+    def _execute(self, what: str, text: str, duckdb_text: str, params: dict[str, Any]) -> pa.Table:
+        """Run `text` (this engine's dialect; `duckdb_text` the same in DuckDB's) and return Arrow."""
+        raise NotImplementedError
+
+    def _create(self, table: str, what: str, text: str, duckdb_text: str, params: dict[str, Any], *,
+                count: bool = False) -> int | None:
+        """A temporary table `table` holding the result of `text`; its row count when `count`."""
+        raise NotImplementedError
+
+    def _put(self, table: str, data: pa.Table) -> None:
+        """A temporary table `table` holding `data` (replacing one of that name)."""
+        raise NotImplementedError
+
+    def _columns(self, table: str) -> tuple[str, ...]:
+        raise NotImplementedError
+
+    def _drop(self, table: str) -> None:
+        raise NotImplementedError
+
+
+class DuckDBEngine(Engine):
+    """Runs the named statistics of sql/ and ad hoc SQL against a lake, on DuckDB.
+
     Before a query runs, the files of every lake table it names are verified against the
     manifest's hashes (vpr_analytics/verify.py); `verify=False` skips that (benchmarks only).
     `threads` (default: $VPR_THREADS, else DuckDB's choice) sets DuckDB's thread count;
     results do not depend on it.
     """
+
+    dialect = "duckdb"
 
     def __init__(self, root: Path | str, *, threads: int | None = None, verify: bool = True):
         self.root = Path(root).resolve()
@@ -63,6 +195,7 @@ class Engine:
             self.con.execute(f"SET threads = {int(threads)}")
         self._verifier: Verifier | None = None
         self._derived: dict[str, str] = {}
+        self._frames: set[str] = set()
         self.refresh()
 
     def refresh(self) -> None:
@@ -106,61 +239,67 @@ class Engine:
         self.con.execute("SET enable_external_access = false")
         self.con.execute("SET lock_configuration = true")
 
-    def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
-        """Expose an in-memory table to SQL under `name` (replacing any previous one). The name
-        of a derived view (system_outcomes, ...) is refused: the frame would hide that view."""
-        if name in self._derived:
-            raise VprError(f"cannot register an in-memory table as {name!r}: that is the name of a derived view")
-        arrow = data.to_arrow() if isinstance(data, pl.DataFrame) else data
-        self.con.unregister(name) if name in self._registered() else None
-        self.con.register(name, arrow)
+    def query(self, text: str, params: dict[str, Any] | None = None) -> pl.DataFrame:
+        return to_polars(self._execute("query", text, text, params or {}))
 
-    def _registered(self) -> set[str]:
-        rows = self.con.execute("SELECT view_name FROM duckdb_views() WHERE temporary").fetchall()
-        return {r[0] for r in rows}
+    def close(self) -> None:
+        self.con.close()
 
-    def _run(self, what: str, text: str, params: dict[str, Any] | None) -> pa.Table:
+    # -- primitives -----------------------------------------------------------------------------
+
+    def _verify(self, text: str) -> None:
         if self._verifier is not None:
             self._verifier.named_in(with_derived(text, self._derived))
+
+    def _render(self, statistic: str, text: str, renames: dict[str, str]) -> str:
+        return text
+
+    def _alias(self, name: str, table: str) -> str:
+        return f"{name} AS NOT MATERIALIZED (SELECT * FROM {table})"
+
+    def _execute(self, what: str, text: str, duckdb_text: str, params: dict[str, Any]) -> pa.Table:
+        self._verify(text)
         start = time.perf_counter()
         try:
             relation = self.con.sql(text, params=params or None)
             # a statement without a result (SET, CREATE, an empty text) gives an empty table
             result = relation.to_arrow_table() if relation is not None else pa.table({})
         except duckdb.Error as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise SqlError(what, first, text) from exc
+            raise SqlError(what, _first_line(exc), text) from exc
         log.debug("%s: %d rows in %.3fs\n%s", what, result.num_rows, time.perf_counter() - start, text)
         return result
 
-    def arrow(self, name: str, **params: Any) -> pa.Table:
-        """Run the statistic `name` (a file under sql/) with its declared parameters."""
-        stat = sqlfiles.load(name)
-        stat.check_params(params)
-        return self._run(f"SQL statistic {name}", stat.text, params)
+    def _create(self, table: str, what: str, text: str, duckdb_text: str, params: dict[str, Any], *,
+                count: bool = False) -> int | None:
+        self._verify(text)
+        statement = f"CREATE OR REPLACE TEMP TABLE {table} AS\n{text}"
+        start = time.perf_counter()
+        try:
+            rows = self.con.execute(statement, params or None).fetchall()
+        except duckdb.Error as exc:
+            raise SqlError(what, _first_line(exc), statement) from exc
+        n = int(rows[0][0]) if rows and rows[0] else None
+        log.debug("%s: %s rows into %s in %.3fs\n%s", what, n, table, time.perf_counter() - start, text)
+        return n
 
-    def sql(self, name: str, **params: Any) -> pl.DataFrame:
-        return _to_polars(self.arrow(name, **params))
+    def _put(self, table: str, data: pa.Table) -> None:
+        if table in self._frames:
+            self.con.unregister(table)
+        self.con.register(table, data)
+        self._frames.add(table)
 
-    def query(self, text: str, params: dict[str, Any] | None = None) -> pl.DataFrame:
-        """Run ad hoc SQL (the user's, or a composed query) and return a DataFrame."""
-        return _to_polars(self._run("query", text, params))
+    def _columns(self, table: str) -> tuple[str, ...]:
+        return tuple(self.con.sql(f"SELECT * FROM {table} LIMIT 0").columns)
 
-    def close(self) -> None:
-        self.con.close()
-
-    def __enter__(self) -> Engine:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def _drop(self, table: str) -> None:
+        if table in self._frames:
+            self.con.unregister(table)
+            self._frames.discard(table)
+        else:
+            self.con.execute(f"DROP TABLE IF EXISTS {table}")
 
 
-def _to_polars(table: pa.Table) -> pl.DataFrame:
-    try:
-        frame = pl.from_arrow(table)
-    except (pl.exceptions.PolarsError, pa.ArrowException) as exc:  # e.g. INTERVAL or UNION columns
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise VprError(f"the query result has a column type polars cannot read: {first}") from None
-    assert isinstance(frame, pl.DataFrame)
-    return frame
+def _first_line(exc: BaseException) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+

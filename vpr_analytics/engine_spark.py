@@ -31,12 +31,14 @@ import polars as pl
 import pyarrow as pa
 
 from . import sqlfiles
-from .engine import SqlError, _to_polars
+from .engine import Engine, SqlError
 from .errors import VprError
+from .readonly import Reads
 from .lake import Lake
 from .manifest import MANIFEST, Manifest
 from .schema import TableSchema, all_schemas
 from .verify import Verifier
+from .sqlpipeline import to_polars
 from .views import derived_views, with_derived
 
 log = logging.getLogger("vpr_analytics.sql")
@@ -127,7 +129,7 @@ def _quiet_log4j() -> Path:
     return path
 
 
-class SparkEngine:
+class SparkEngine(Engine):
     """Runs the named statistics of sql/ and ad hoc SQL on Spark, with the Engine's API.
 
     `root` is a lake folder, or a Hadoop URI (`s3a://bucket/lake`, `hdfs://...`) whose
@@ -151,7 +153,7 @@ class SparkEngine:
         for key, value in SESSION_CONF.items():
             self.spark.conf.set(key, value)
         self._oracle = _SchemaOracle()
-        self._registered: set[str] = set()
+        self._registered: dict[str, Any] = {}  # temporary views: name -> cached frame (or None)
         self._verifier: Verifier | None = None
         self._derived: dict[str, str] = {}
         self.refresh()
@@ -205,65 +207,91 @@ class SparkEngine:
                  .parquet(*[self._path(f) for f in files]))
         return frame.select([F.col(f"`{c.name}`").cast(_SPARK_TYPES[c.type]).alias(c.name) for c in table.columns])
 
-    # -- in-memory tables -----------------------------------------------------------------
+    # -- the Engine's primitives ----------------------------------------------------------
 
-    def register(self, name: str, data: pl.DataFrame | pa.Table) -> None:
-        """Expose an in-memory table to SQL under `name` (replacing any previous one)."""
-        arrow = data.to_arrow() if isinstance(data, pl.DataFrame) else data
-        arrow = _spark_compatible(arrow)
-        self._oracle.register(name, arrow.schema)
+    def _put(self, table: str, data: pa.Table) -> None:
+        arrow = _spark_compatible(data)
+        self._oracle.register(table, arrow.schema)
         if arrow.num_rows == 0:
             frame = self.spark.createDataFrame([], schema=_arrow_ddl(arrow.schema))
         elif _accepts_arrow():
             frame = self.spark.createDataFrame(arrow)
         else:  # PySpark 3.5: through pandas, with the schema stated
             frame = self.spark.createDataFrame(arrow.to_pandas(), schema=_arrow_ddl(arrow.schema))
-        frame.createOrReplaceTempView(name)
-        self._registered.add(name)
+        frame.createOrReplaceTempView(table)
+        self._registered[table] = None
+
+    def _render(self, statistic: str, text: str, renames: dict[str, str]) -> str:
+        stat = sqlfiles.load(statistic, dialect=DIALECT)
+        if stat.dialect == DIALECT:  # written in Spark SQL: parameters renamed alike, as :name markers
+            return named_markers(sqlfiles.rename_params(stat.text, renames))
+        return to_spark(text)
+
+    def _alias(self, name: str, table: str) -> str:
+        return f"{name} AS (SELECT * FROM {table})"
+
+    def _frame(self, what: str, text: str, params: dict[str, Any]) -> Any:
+        if self._verifier is not None:
+            self._verifier.named_in(with_derived(text, self._derived))
+        missing = [k for k in params if f":{k}" not in text]
+        if missing:
+            raise SqlError(what, f"parameters {missing} are not bound in the Spark SQL (sqlglot output)", text)
+        try:
+            return self.spark.sql(text, args={k: _spark_arg(v) for k, v in params.items()} or None)
+        except Exception as exc:
+            raise _spark_error(what, exc, text) from exc
+
+    def _execute(self, what: str, text: str, duckdb_text: str, params: dict[str, Any]) -> pa.Table:
+        if not text.strip():  # as DuckDB: an empty statement gives an empty table
+            return pa.table({})
+        start = time.perf_counter()
+        frame = self._frame(what, text, params)
+        try:
+            result = _collect(frame)
+        except Exception as exc:
+            raise _spark_error(what, exc, text) from exc
+        expected = self._oracle.schema(duckdb_text, params)
+        log.debug("%s (spark): %d rows in %.3fs\n%s", what, result.num_rows, time.perf_counter() - start, text)
+        return conform(result, expected)
+
+    def _create(self, table: str, what: str, text: str, duckdb_text: str, params: dict[str, Any], *,
+                count: bool = False) -> int | None:
+        frame = self._frame(what, text, params).cache()
+        try:
+            rows = int(frame.count()) if count else None
+        except Exception as exc:
+            raise _spark_error(what, exc, text) from exc
+        frame.createOrReplaceTempView(table)
+        self._registered[table] = frame
+        schema = self._oracle.schema(duckdb_text, params)
+        if schema is not None:
+            self._oracle.register(table, schema)
+        return rows
+
+    def _columns(self, table: str) -> tuple[str, ...]:
+        return tuple(self.spark.table(table).columns)
+
+    def _drop(self, table: str) -> None:
+        frame = self._registered.pop(table, None)
+        try:
+            if frame is not None:
+                frame.unpersist()
+            self.spark.catalog.dropTempView(table)
+        except Exception:  # a stopped session has nothing left to drop
+            pass
+        self._oracle.drop(table)
 
     # -- running SQL ----------------------------------------------------------------------
 
-    def _run(self, what: str, text: str, params: dict[str, Any] | None, *, duckdb_text: str | None = None,
-             transpile: bool = True) -> pa.Table:
-        params = params or {}
-        if self._verifier is not None:
-            self._verifier.named_in(with_derived(text, self._derived))
-        spark_text = to_spark(text) if transpile else text
-        if not spark_text.strip():  # as Engine: an empty statement gives an empty table
-            return pa.table({})
-        missing = [k for k in params if f":{k}" not in spark_text]
-        if missing:
-            raise SqlError(what, f"parameters {missing} are not bound in the Spark SQL (sqlglot output)", spark_text)
-        start = time.perf_counter()
-        try:
-            frame = self.spark.sql(spark_text, args={k: _spark_arg(v) for k, v in params.items()} or None)
-            result = _collect(frame)
-        except Exception as exc:
-            if isinstance(exc, VprError):
-                raise
-            message = str(exc).strip()
-            first = message.splitlines()[0] if message else type(exc).__name__
-            raise SqlError(what, first, spark_text) from exc
-        expected = self._oracle.schema(duckdb_text if duckdb_text is not None else text, params)
-        log.debug("%s (spark): %d rows in %.3fs\n%s", what, result.num_rows, time.perf_counter() - start, spark_text)
-        return conform(result, expected)
-
-    def arrow(self, name: str, **params: Any) -> pa.Table:
-        """Run the statistic `name` (a file under sql/, or its .spark.sql override)."""
-        stat = sqlfiles.load(name, dialect=DIALECT)
-        stat.check_params(params)
-        if stat.dialect == DIALECT:
-            base = sqlfiles.load(name)
-            return self._run(f"SQL statistic {name} ({stat.path.name})", named_markers(stat.text), params,
-                             duckdb_text=base.text, transpile=False)
-        return self._run(f"SQL statistic {name}", stat.text, params)
-
-    def sql(self, name: str, **params: Any) -> pl.DataFrame:
-        return _to_polars(self.arrow(name, **params))
-
     def query(self, text: str, params: dict[str, Any] | None = None) -> pl.DataFrame:
         """Run ad hoc SQL, written in DuckDB's dialect as for Engine, and return a DataFrame."""
-        return _to_polars(self._run("query", text, params))
+        return to_polars(self._execute("query", to_spark(text), text, params or {}))
+
+    def verify_reads(self, reads: Reads) -> None:
+        if self._verifier is not None:
+            self._verifier.tables(set(reads.tables))
+            self._verifier.named_in(with_derived(" ".join(t for t in reads.tables if t in self._derived),
+                                                 self._derived))
 
     def close(self) -> None:
         for name in [*(n for n, _ in derived_views()), *all_schemas(), *self._registered]:
@@ -278,8 +306,12 @@ class SparkEngine:
     def __enter__(self) -> SparkEngine:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+
+def _spark_error(what: str, exc: BaseException, text: str) -> VprError:
+    if isinstance(exc, VprError):
+        return exc
+    message = str(exc).strip()
+    return SqlError(what, message.splitlines()[0] if message else type(exc).__name__, text)
 
 
 @lru_cache(maxsize=512)
@@ -333,8 +365,14 @@ class _SchemaOracle:
         self._registered: dict[str, pa.Table] = {}
 
     def register(self, name: str, schema: pa.Schema) -> None:
+        if name in self._registered:
+            self.con.unregister(name)
         self._registered[name] = schema.empty_table()
         self.con.register(name, self._registered[name])
+
+    def drop(self, name: str) -> None:
+        if self._registered.pop(name, None) is not None:
+            self.con.unregister(name)
 
     def schema(self, text: str, params: dict[str, Any]) -> pa.Schema | None:
         try:

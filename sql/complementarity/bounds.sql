@@ -2,9 +2,9 @@
 -- description: Bounds of C_BA over a set of datasets (docs/methods.md §2, thesis eqs. 3.4-3.6): per ordered
 -- description: pair, n_datasets = datasets where both techniques exist, lower L = min, median Q,
 -- description: upper U = max of C_BA over those datasets where it is defined (NaN values, A never
--- description: wrong, are left out; all-NaN gives NULL). Reads the view pair_complementarity
--- description: (dataset, primary, secondary, complementarity), e.g. complementarity/complementarity
--- description: over several datasets or the complementarity_pairs result table.
+-- description: wrong, are left out; all-NaN gives NULL). Reads pair_complementarity, e.g.
+-- description: complementarity/complementarity over several datasets or the complementarity_pairs table.
+-- input: pair_complementarity (dataset, primary, secondary, complementarity)
 WITH c AS (
     SELECT dataset, "primary", secondary,
            CASE WHEN isnan(complementarity) THEN NULL ELSE complementarity END AS complementarity

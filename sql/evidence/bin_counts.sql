@@ -1,8 +1,10 @@
 -- name: evidence/bin_counts
 -- description: Per technique, model and bin b (all B bins, empty ones included): X_b training
--- description: queries in the bin, W_b correct and Y_b wrong among them (docs/methods.md §3). Reads
--- description: evidence_calibrated, evidence_training, evidence_calibration and evidence_bin_ids
--- description: (bin = 0 .. B-1, registered by evidence.fit_evidence: no recursive CTE, for Spark).
+-- description: queries in the bin, W_b correct and Y_b wrong among them (docs/methods.md §3).
+-- input: evidence_calibrated (technique, model, query_id, correct, bin)  evidence/calibrated
+-- input: evidence_training (model, query_id)  the training queries of each model
+-- input: evidence_calibration (technique, model)  evidence/calibration
+-- input: evidence_bin_ids (bin)  0 .. B-1 (a frame: no recursive CTE, for Spark)
 WITH grid AS (
     SELECT c.technique, c.model, CAST(b.bin AS INTEGER) AS bin
     FROM evidence_calibration AS c CROSS JOIN evidence_bin_ids AS b

@@ -2,8 +2,9 @@
 -- description: Calibrated evidence z in [0, 1] and its bin for every technique, model and query
 -- description: (docs/methods.md §3): `minmax` z = clip((s - min) / (max - min), 0, 1) with the model's training
 -- description: min and max (z = 0 when max = min); `raw` z = clip(s, 0, 1). Bin of z:
--- description: min(floor(z * B), B - 1), so 1.0 falls in the last bin. Reads evidence_values and
--- description: evidence_calibration.
+-- description: min(floor(z * B), B - 1), so 1.0 falls in the last bin.
+-- input: evidence_values (technique, query_id, top1_ref_id, correct, value)  evidence/values
+-- input: evidence_calibration (technique, model, value_min, value_max)  evidence/calibration
 -- param: calibration  'minmax' or 'raw'
 -- param: bins         the number of equal bins B (>= 1)
 WITH scaled AS (

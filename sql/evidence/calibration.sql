@@ -2,8 +2,9 @@
 -- description: Per technique and model (a model is trained on the queries evidence_training lists
 -- description: for it): training size, correct (W) and wrong (Y) training queries, the prior
 -- description: P(M) = W / (W + Y) (docs/methods.md §3), and the min and max evidence value over the training
--- description: queries (the `minmax` calibration). Reads the registered views evidence_values
--- description: (technique, query_id, value, correct) and evidence_training (model, query_id).
+-- description: queries (the `minmax` calibration).
+-- input: evidence_values (technique, query_id, value, correct)  evidence/values
+-- input: evidence_training (model, query_id)  the training queries of each model
 SELECT v.technique,
        t.model,
        CAST(count(*) AS BIGINT) AS n_train,

@@ -5,10 +5,12 @@
 -- description: with a zero denominator (an empty bin under `thesis`; W = 0 or Y = 0 with alpha = 0)
 -- description: is undefined, and then both likelihoods are NULL = no evidence. Posterior
 -- description: P(M|b) = P(M) P(b|M) / (P(M) P(b|M) + P(~M) P(b|~M)); no evidence or a zero
--- description: denominator gives the prior. Reads evidence_bin_counts and evidence_calibration.
+-- description: denominator gives the prior.
 -- param: likelihood  'bayes' or 'thesis'
 -- param: alpha       the smoothing of `bayes` (>= 0)
 -- param: bins        the number of bins B
+-- input: evidence_bin_counts (technique, model, bin, n_bin, n_match_bin, n_mismatch_bin)  evidence/bin_counts
+-- input: evidence_calibration (technique, model, n_train, n_match, n_mismatch, prior_match, value_min, value_max)
 WITH raw AS (
     SELECT b.technique, b.model, b.bin, b.n_bin, b.n_match_bin, b.n_mismatch_bin,
            c.n_train, c.n_match, c.n_mismatch, c.prior_match, c.value_min, c.value_max,

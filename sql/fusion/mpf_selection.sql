@@ -1,11 +1,13 @@
 -- name: fusion/mpf_selection
--- description: Multi-process fusion baseline (docs/methods.md §5): for each held-out fold f of the registered view
+-- description: Multi-process fusion baseline (docs/methods.md §5): for each held-out fold f of
 -- description: fusion_folds(query_id, fold), the $size techniques of fusion_candidates(technique) with
 -- description: the best accuracy on the training queries (every fold but f); ties -> technique id
 -- description: ascending. Accuracy is compared as counts of correct training queries (the training set
 -- description: is the same for every technique of a fold), so float rounding never decides a tie.
 -- param: dataset  the dataset id
 -- param: size     how many techniques to fuse (the thesis: 3)
+-- input: fusion_folds (query_id, fold)  the fold of every query
+-- input: fusion_candidates (technique)  the techniques MPF may choose
 WITH mp_outcomes AS (
     SELECT o.technique, o.query_id, o.correct, f.fold
     FROM outcomes AS o

@@ -1,6 +1,5 @@
 -- name: metrics/pr_curve
--- description: Precision/recall curve per system of the registered view
--- description: scored_outcomes(system, query_id, correct, score) (docs/methods.md §1): one point per distinct
+-- description: Precision/recall curve per system of the input scored_outcomes (docs/methods.md §1): one point per distinct
 -- description: threshold t over the scores, predicted positives = queries with score >= t,
 -- description: precision = TP / predicted positives, recall = TP / base, where base = correct queries
 -- description: (recall_base 'all') or $n_with_gt (recall_base 'queries'); plus the final point
@@ -10,6 +9,7 @@
 -- description: system without a correct query under 'all' has recall NULL at every point.
 -- param: recall_base  'all' (recall = TP / correct queries) or 'queries' (recall = TP / n_with_gt)
 -- param: n_with_gt    number of queries with non-empty GT (read only when recall_base is 'queries')
+-- input: scored_outcomes (system, correct, score)  one row per system and query; score larger = more confident
 WITH pc_outcomes AS (
     SELECT system, score, CASE WHEN correct THEN 1 ELSE 0 END AS hit FROM scored_outcomes
 ),

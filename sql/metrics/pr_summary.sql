@@ -1,5 +1,5 @@
 -- name: metrics/pr_summary
--- description: Scalar PR metrics per system (docs/methods.md §1), from the registered views scored_outcomes and
+-- description: Scalar PR metrics per system (docs/methods.md §1), from the inputs scored_outcomes and
 -- description: system_pr_curve (the rows of metrics/pr_curve over the same scored_outcomes):
 -- description: accuracy = correct / queries; AUC-PR = trapezoids between consecutive curve points in
 -- description: threshold order (= sklearn.metrics.auc(recall, precision)); PR0 = precision at the highest
@@ -9,6 +9,8 @@
 -- description: P + R = 0 has no F1 and is skipped by the max; undefined recall makes AUC-PR and F1max NULL.
 -- description: The trapezoids are summed exactly, so independent of the order threads add them
 -- description: (docs/methods.md §1): each area (<= 1) is rounded to a multiple of 2^-60, summed as DECIMAL.
+-- input: scored_outcomes (system, correct)
+-- input: system_pr_curve (system, threshold, n_predicted, n_true_positive, precision, recall)
 WITH ps_counts AS (
     SELECT system,
            count(*) AS n_queries,

@@ -1,5 +1,5 @@
 -- name: metrics/protocol_sweep
--- description: R@1 and R@5 of every technique for each value of the registered table sweep_values(value),
+-- description: R@1 and R@5 of every technique for each value of the input sweep_values(value),
 -- description: recomputed from the stored top-5 lists, not from the ingested GT (docs/methods.md §11). Each
 -- description: query's stored refs are ranked by similarity desc, ties to the lowest ref id; a listed ref is a
 -- description: hit when its gap to the query is within the value: protocol 'tolerance' (frame-aligned ids):
@@ -8,6 +8,7 @@
 -- description: a hit stays in the denominator). Counts are integer sums, so the result is order-independent.
 -- param: dataset   the dataset id
 -- param: protocol  'tolerance' or 'radius'
+-- input: sweep_values (value)  the tolerances (frames) or radii (metres) to evaluate
 WITH sw_ranked AS (
     SELECT technique, query_id, ref_id,
            row_number() OVER (PARTITION BY technique, query_id ORDER BY similarity DESC, ref_id) AS rank_in_list

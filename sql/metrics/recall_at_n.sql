@@ -1,20 +1,23 @@
 -- name: metrics/recall_at_n
--- description: R@N per technique (docs/methods.md §1): the fraction of ALL queries of the dataset whose best-ranked
--- description: GT reference is among the top N (first_correct_rank <= N, ties by lowest ref id); a query
--- description: with empty GT never counts as a hit but stays in the denominator. R@1 = accuracy.
+-- description: R@N per technique (docs/methods.md §1) for each cut-off N of the input recall_cutoffs: the
+-- description: fraction of ALL queries of the dataset whose best-ranked GT reference is among the top N
+-- description: (first_correct_rank <= N, ties by lowest ref id); a query with empty GT never counts as a
+-- description: hit but stays in the denominator. R@1 = accuracy.
 -- description: Decision: the `queries` recall base of docs/methods.md §1 applies to PR recall only; R@N always
 -- description: divides by all queries (the vprbench convention), so R@1 equals accuracy under both.
 -- param: dataset  the dataset id
--- param: n        the cut-off N (>= 1)
-WITH rn_outcomes AS (
-    SELECT technique, first_correct_rank FROM outcomes WHERE dataset = $dataset
+-- input: recall_cutoffs (n)  the cut-offs N (>= 1)
+WITH rn_cut AS (
+    SELECT DISTINCT CAST(n AS INTEGER) AS n FROM recall_cutoffs
 )
-SELECT technique,
-       CAST($n AS INTEGER) AS n,
+SELECT o.technique,
+       c.n,
        count(*) AS n_queries,
-       CAST(sum(CASE WHEN first_correct_rank <= $n THEN 1 ELSE 0 END) AS BIGINT) AS n_hit,
+       CAST(count(*) FILTER (WHERE o.first_correct_rank <= c.n) AS BIGINT) AS n_hit,
        -- edge rule (all of sql/metrics): a ratio with a zero denominator is NULL (NaN in the frame)
-       CAST(sum(CASE WHEN first_correct_rank <= $n THEN 1 ELSE 0 END) AS DOUBLE) / NULLIF(count(*), 0) AS recall
-FROM rn_outcomes
-GROUP BY technique
-ORDER BY technique
+       CAST(count(*) FILTER (WHERE o.first_correct_rank <= c.n) AS DOUBLE) / NULLIF(count(*), 0) AS recall
+FROM outcomes AS o
+CROSS JOIN rn_cut AS c
+WHERE o.dataset = $dataset
+GROUP BY o.technique, c.n
+ORDER BY o.technique, c.n

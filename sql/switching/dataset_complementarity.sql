@@ -2,8 +2,9 @@
 -- description: Dataset-level complementarity C_BA = T / (T + F) (docs/methods.md §2) of every technique B with
 -- description: every other technique A (the reference), on each model's training queries: T = A wrong
 -- description: and B correct, T + F = A wrong; NULL when A is never wrong. The ranking key of the
--- description: `dataset` ranking variant of SwitchHit (docs/methods.md §4). Reads evidence_values (technique,
--- description: query_id, correct) and evidence_training (model, query_id).
+-- description: `dataset` ranking variant of SwitchHit (docs/methods.md §4).
+-- input: evidence_values (technique, query_id, correct)  evidence/values
+-- input: evidence_training (model, query_id)  the training queries of each model
 WITH pairs AS (
     SELECT t.model, a.technique AS reference, b.technique, a.correct AS reference_correct, b.correct
     FROM evidence_values AS a

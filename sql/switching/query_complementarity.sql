@@ -4,7 +4,7 @@
 -- description: P(z_A|~M_A) P(z_B|~M_B) at the query's bins. A technique without evidence (NULL
 -- description: likelihoods: an empty bin under `thesis`) contributes a ratio of 1 (factors 1 and 1).
 -- description: The ratio itself, with x/0 = +inf and 0/0 = 1, is taken by evidence.safe_ratio.
--- description: Reads switching_query_evidence (technique, query_id, likelihood_match, likelihood_mismatch).
+-- input: switching_query_evidence (technique, query_id, likelihood_match, likelihood_mismatch)  evidence/query_evidence
 WITH e AS (
     SELECT technique, query_id,
            coalesce(likelihood_match, 1.0) AS lm,

@@ -2,8 +2,8 @@
 
 Each statistic is one SQL file: the 2x2 table (`pair_contingency`), `complementarity`
 (C_BA = T / M), `mape` ((T + W + X) / Y), `jaccard_overlap` over proposed matches, and
-`bounds` (min / median / max of C_BA over datasets). This module runs them and joins the
-results into tidy frames.
+`bounds` (min / median / max of C_BA over datasets). `pair_table` runs the first four and
+their join (`complementarity/pair_table`) as one pipeline, one query.
 """
 
 from __future__ import annotations
@@ -57,21 +57,13 @@ def pair_table(engine: Engine, dataset: str, techniques: list[str] | None = None
     """
     known = dataset_techniques(engine, dataset)
     techniques = _check_techniques(dataset, known, techniques)
-    contingency = engine.sql("complementarity/pair_contingency", dataset=dataset)
-    engine.register("pair_contingency", contingency)
-    comp = engine.sql("complementarity/complementarity")
-    mape = engine.sql("complementarity/mape")
-    jacc = engine.sql("complementarity/jaccard_overlap", dataset=dataset).select(
-        *PAIR_KEY, "jaccard_overlap", "jaccard_distance", "jaccard_undefined"
-    )
-    table = (
-        contingency.join(comp, on=PAIR_KEY, how="left")
-        .join(mape, on=PAIR_KEY, how="left")
-        .join(jacc, on=PAIR_KEY, how="left")
-        .filter(pl.col("primary").is_in(techniques) & pl.col("secondary").is_in(techniques))
-        .sort("primary", "secondary")
-    )
-    return table.select(RESULT_COLUMNS)
+    with engine.pipeline("pair_table") as p:
+        p.step("pair_contingency", "complementarity/pair_contingency", dataset=dataset)
+        p.step("pair_complementarity", "complementarity/complementarity")
+        p.step("pair_mape", "complementarity/mape")
+        p.step("pair_jaccard", "complementarity/jaccard_overlap", dataset=dataset)
+        p.step("pair_table", "complementarity/pair_table", techniques=techniques)
+        return p.fetch_one("pair_table").select(RESULT_COLUMNS)
 
 
 def complementarity_table(
@@ -122,8 +114,7 @@ def bounds(engine: Engine, datasets: list[str], techniques: list[str] | None = N
     if not frames:
         raise VprError(f"no dataset among {', '.join(datasets)} has two of the techniques to pair")
     per_pair = pl.concat(frames)
-    engine.register("pair_complementarity", per_pair)
-    table = engine.sql("complementarity/bounds").with_columns(
+    table = engine.sql("complementarity/bounds", inputs={"pair_complementarity": per_pair}).with_columns(
         pl.col(c).cast(pl.Float64).fill_null(float("nan")) for c in ("lower", "median", "upper")
     )
     undefined = (

@@ -2,8 +2,9 @@
 
 Per technique and *model* (a model is trained on a set of queries: the other folds under
 cross-validation, or the whole dataset), the SQL statistics under sql/evidence/ compute the
-calibration, prior, per-bin counts, likelihoods and posterior; `fit_evidence` runs them in
-order over registered views, and returns the per-bin table and the per-query evidence.
+calibration, prior, per-bin counts, likelihoods and posterior; `add_evidence_steps` adds them
+to a pipeline (sqlpipeline) as named steps, and `fit_evidence` fetches from it the per-bin
+table and the per-query evidence (two queries; the steps both need are computed once).
 
 Edge rules, each in one place:
 - calibration: max == min gives z = 0 (sql/evidence/calibrated.sql);
@@ -23,6 +24,8 @@ import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
+from ..sqlpipeline import Pipeline
+from .catalog import dataset_query_ids, technique_query_counts
 from .folds import fold_frame
 
 LIKELIHOODS = ("bayes", "thesis")
@@ -92,24 +95,21 @@ class EvidenceModel:
 
     bins: pl.DataFrame
     queries: pl.DataFrame
-    values: pl.DataFrame
     training: pl.DataFrame
 
 
-def evidence_values(engine: Engine, dataset: str, techniques: list[str], evidence: str = "top1") -> pl.DataFrame:
-    """SQL evidence/values for `techniques` (checked to exist), every query of the dataset."""
-    _choice("--evidence", evidence, EVIDENCES)
-    values = engine.sql("evidence/values", dataset=dataset, evidence=evidence)
-    present = set(values["technique"].unique().to_list())
-    missing = [t for t in techniques if t not in present]
+def evidence_queries(engine: Engine, dataset: str, techniques: list[str]) -> np.ndarray:
+    """The query ids (ascending) that `techniques` answer in `dataset`, after checking each has
+    outcomes there and all cover the same number of queries."""
+    counts = dict(technique_query_counts(engine, dataset))
+    missing = [t for t in techniques if t not in counts]
     if missing:
         raise VprError(f"technique(s) {', '.join(missing)} not in the outcomes of dataset {dataset!r}; "
-                       f"it has: {', '.join(sorted(present)) or 'nothing'}")
-    values = values.filter(pl.col("technique").is_in(techniques))
-    counts = values.group_by("technique").len()
-    if counts["len"].n_unique() > 1:
-        raise VprError(f"dataset {dataset!r}: the techniques do not cover the same queries ({counts.rows()})")
-    return values
+                       f"it has: {', '.join(sorted(counts)) or 'nothing'}")
+    mine = sorted({(t, counts[t]) for t in techniques})
+    if len({n for _, n in mine}) > 1:
+        raise VprError(f"dataset {dataset!r}: the techniques do not cover the same queries ({mine})")
+    return dataset_query_ids(engine, dataset, techniques)
 
 
 def cross_validation_split(folds: pl.DataFrame) -> tuple[pl.DataFrame, pl.DataFrame]:
@@ -122,11 +122,31 @@ def cross_validation_split(folds: pl.DataFrame) -> tuple[pl.DataFrame, pl.DataFr
             test.select(pl.col("model").cast(pl.Int32), pl.col("query_id").cast(pl.Int32)))
 
 
-def whole_split(query_ids: pl.Series) -> tuple[pl.DataFrame, pl.DataFrame]:
+def whole_split(query_ids: np.ndarray | pl.Series) -> tuple[pl.DataFrame, pl.DataFrame]:
     """One model (WHOLE_MODEL) trained on every query and deciding every query."""
-    frame = pl.DataFrame({"model": pl.Series([WHOLE_MODEL] * len(query_ids), dtype=pl.Int32),
-                          "query_id": query_ids.cast(pl.Int32)})
+    ids = pl.Series(np.asarray(query_ids)).cast(pl.Int32)
+    frame = pl.DataFrame({"model": pl.Series([WHOLE_MODEL] * len(ids), dtype=pl.Int32), "query_id": ids})
     return frame, frame
+
+
+def add_evidence_steps(p: Pipeline, dataset: str, techniques: list[str], config: EvidenceConfig,
+                       training: pl.DataFrame, test: pl.DataFrame) -> tuple[str, str]:
+    """Add the evidence of docs/methods.md §3 to `p` as steps evidence_values, evidence_training,
+    evidence_test, evidence_calibration, evidence_calibrated, evidence_bin_ids,
+    evidence_bin_counts, evidence_likelihoods (per bin) and evidence_query (per test query);
+    returns the names of the last two."""
+    p.frame("evidence_training", training)
+    p.frame("evidence_test", test)
+    p.frame("evidence_bin_ids", pl.DataFrame({"bin": pl.Series(range(config.bins), dtype=pl.Int32)}))
+    p.step("evidence_values", "evidence/values", dataset=dataset, techniques=list(techniques),
+           evidence=config.evidence)
+    p.step("evidence_calibration", "evidence/calibration")
+    p.step("evidence_calibrated", "evidence/calibrated", calibration=config.calibration, bins=int(config.bins))
+    p.step("evidence_bin_counts", "evidence/bin_counts")
+    p.step("evidence_likelihoods", "evidence/likelihoods", likelihood=config.likelihood, alpha=float(config.alpha),
+           bins=int(config.bins))
+    p.step("evidence_query", "evidence/query_evidence")
+    return "evidence_likelihoods", "evidence_query"
 
 
 def fit_evidence(engine: Engine, dataset: str, techniques: list[str], config: EvidenceConfig,
@@ -134,22 +154,13 @@ def fit_evidence(engine: Engine, dataset: str, techniques: list[str], config: Ev
     """Fit docs/methods.md §3 per technique and model; `training`/`test` are (model, query_id) frames
     (default: one model trained on, and deciding, the whole dataset)."""
     config.validate()
-    values = evidence_values(engine, dataset, techniques, config.evidence)
+    ids = evidence_queries(engine, dataset, techniques)
     if training is None or test is None:
-        training, test = whole_split(values["query_id"].unique().sort())
-    engine.register("evidence_values", values)
-    engine.register("evidence_training", training)
-    engine.register("evidence_test", test)
-    engine.register("evidence_calibration", engine.sql("evidence/calibration"))
-    engine.register("evidence_calibrated",
-                    engine.sql("evidence/calibrated", calibration=config.calibration, bins=int(config.bins)))
-    engine.register("evidence_bin_ids", pl.DataFrame({"bin": pl.Series(range(config.bins), dtype=pl.Int32)}))
-    engine.register("evidence_bin_counts", engine.sql("evidence/bin_counts"))
-    bins = engine.sql("evidence/likelihoods", likelihood=config.likelihood, alpha=float(config.alpha),
-                      bins=int(config.bins))
-    engine.register("evidence_likelihoods", bins)
-    queries = engine.sql("evidence/query_evidence")
-    return EvidenceModel(bins=with_bayes_factor(bins), queries=queries, values=values, training=training)
+        training, test = whole_split(ids)
+    with engine.pipeline("evidence") as p:
+        bins_step, query_step = add_evidence_steps(p, dataset, techniques, config, training, test)
+        bins, queries = p.fetch(bins_step, query_step)
+    return EvidenceModel(bins=with_bayes_factor(bins), queries=queries, training=training)
 
 
 def evidence_table(engine: Engine, dataset: str, technique: str, config: EvidenceConfig,
@@ -159,8 +170,8 @@ def evidence_table(engine: Engine, dataset: str, technique: str, config: Evidenc
     or with `folds` = k on every fold but `fold` (all k models when `fold` is None)."""
     training = test = None
     if folds is not None:
-        ids = evidence_values(engine, dataset, [technique], config.evidence)["query_id"].sort()
-        split = fold_frame(ids.to_numpy(), folds, fold_order, seed)
+        _choice("--evidence", config.evidence, EVIDENCES)
+        split = fold_frame(evidence_queries(engine, dataset, [technique]), folds, fold_order, seed)
         if fold is not None and not 0 <= fold < folds:
             raise VprError(f"--fold must be in 0..{folds - 1}, got {fold}")
         training, test = cross_validation_split(split)

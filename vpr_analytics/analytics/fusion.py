@@ -1,15 +1,18 @@
 """Score fusion and the multi-process fusion (MPF) baseline of docs/methods.md §5.
 
-The fusion itself is one SQL statistic, `fusion/fused_matches`, over the `scores` view and a
-registered view `fusion_selection(query_id, technique)`: the techniques to fuse may differ
-per query, so the same SQL serves a fixed set ("fuse all", `vpr fuse`), MPF (a set per fold)
-and SwitchFuse (a set per query).
+The fusion is a pipeline of SQL steps (`add_fusion_steps`) over a selection
+`fusion_selection(system, query_id, technique)`: the selected lists' stored similarities
+(`fusion/list_scores`), normalised by `fusion/normalised` (the one definition of D^, which
+voting's confidence reads too), the K-th values of truncated lists normalised alike (the
+upper bounds), and `fusion/fused_matches`. The techniques may differ per query and per
+system, so one query serves a fixed set ("fuse all", `vpr fuse`), MPF (a set per fold) and
+SwitchFuse (a set per query), and several systems at once.
 
-Edge rules, all in that SQL file: a constant vector normalises to eps everywhere; each
+Edge rules: a constant vector normalises to eps everywhere (fusion/normalised); each
 normalised value is floored to a multiple of 2^-40 before summing, so sums are exact
 integers whatever order the engine adds them in, and refs with equal sums tie (lowest ref
-id wins). Values closer than that (or than double precision of the vector's range, which
-the min-max normalisation itself cannot separate) count as equal.
+id wins; fusion/fused_matches). Values closer than that (or than double precision of the
+vector's range, which the min-max normalisation itself cannot separate) count as equal.
 
 Top-K storage (`ingest --top-k K`): min and max come from `score_stats`, so every stored
 normalised value is exact; a ref outside a technique's top-K counts with the lower bound
@@ -31,15 +34,13 @@ from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from ..schema import schema
+from ..sqlpipeline import Pipeline
 from .catalog import dataset_query_ids, dataset_techniques
 
 EPS = 0.001
 """Floor of a normalised similarity, D^ = max((D - min D) / (max D - min D) - eps, eps) (docs/methods.md §5)."""
 
-SELECTION_VIEW = "fusion_selection"
-FOLDS_VIEW = "fusion_folds"
-CANDIDATES_VIEW = "fusion_candidates"
-RESULT_VIEW = "fusion_result"
+SYSTEM = "fusion"  # the system name of a one-system selection
 RESCUE_STATUSES = ("rescued", "lost", "kept", "missed")
 
 
@@ -55,16 +56,49 @@ def fixed_selection(query_ids: np.ndarray, techniques: list[str]) -> pl.DataFram
 
 
 def _checked_selection(engine: Engine, dataset: str, selection: pl.DataFrame) -> pl.DataFrame:
+    """(system, query_id, technique) rows, distinct, after checks; `system` defaults to SYSTEM."""
     missing = {"query_id", "technique"} - set(selection.columns)
     if missing:
         raise VprError(f"fusion selection lacks column(s) {sorted(missing)}")
-    sel = selection.select(pl.col("query_id").cast(pl.Int32), pl.col("technique").cast(pl.String)).unique()
-    if sel["technique"].null_count() or sel["query_id"].null_count():
-        raise VprError("fusion selection has null query ids or techniques")
+    system = pl.col("system").cast(pl.String) if "system" in selection.columns else pl.lit(SYSTEM)
+    sel = selection.select(system.alias("system"), pl.col("query_id").cast(pl.Int32),
+                           pl.col("technique").cast(pl.String)).unique()
+    if sel["technique"].null_count() or sel["query_id"].null_count() or sel["system"].null_count():
+        raise VprError("fusion selection has null systems, query ids or techniques")
     unknown = sorted(set(sel["technique"].to_list()) - set(dataset_techniques(engine, dataset)))
     if unknown:
         raise VprError(f"cannot fuse technique(s) {unknown}: not in dataset {dataset}")
-    return sel.sort("query_id", "technique")
+    return sel.sort("system", "query_id", "technique")
+
+
+def check_eps(eps: float) -> float:
+    if not 0 < eps < 0.5:
+        raise VprError(f"eps must be in (0, 0.5), got {eps}")
+    return float(eps)
+
+
+def add_fusion_steps(p: Pipeline, dataset: str, *, eps: float = EPS, selection: str = "fusion_selection",
+                     prefix: str = "fusion") -> str:
+    """Add the fusion of the step `selection` (system, query_id, technique) to `p`; the name of
+    the fused step (system, query_id, fused_ref_id, fused_score, n_fused, correct, match_exact,
+    score_exact). `prefix` names the steps (two fusions in one pipeline)."""
+    eps = check_eps(eps)
+    sel = {"fusion_selection": selection}
+    p.step(f"{prefix}_points", "fusion/list_scores", inputs=sel, dataset=dataset)
+    p.step(f"{prefix}_normalised", "fusion/normalised", inputs={"normalise_values": f"{prefix}_points"}, eps=eps)
+    p.step(f"{prefix}_kth", "fusion/list_kth", inputs=sel, dataset=dataset)
+    p.step(f"{prefix}_upper", "fusion/normalised", inputs={"normalise_values": f"{prefix}_kth"}, eps=eps)
+    return p.step(f"{prefix}_fused", "fusion/fused_matches", dataset=dataset, eps=eps,
+                  inputs={**sel, "fusion_normalised": f"{prefix}_normalised", "fusion_upper": f"{prefix}_upper"})
+
+
+def fuse_systems(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps: float = EPS) -> pl.DataFrame:
+    """Fuse, for each system and query, the techniques `selection` (system, query_id, technique)
+    names; one row per system and query (see `fuse_selection`), sorted by system, query_id."""
+    check_eps(eps)
+    with engine.pipeline("fusion") as p:
+        p.frame("fusion_selection", _checked_selection(engine, dataset, selection))
+        return p.fetch_one(add_fusion_steps(p, dataset, eps=eps))
 
 
 def fuse_selection(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps: float = EPS) -> pl.DataFrame:
@@ -74,10 +108,7 @@ def fuse_selection(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps
     (max of the summed normalised vectors / number fused), n_fused, correct, match_exact,
     score_exact (see the module docstring: false only under top-K storage).
     """
-    if not 0 < eps < 0.5:
-        raise VprError(f"eps must be in (0, 0.5), got {eps}")
-    engine.register(SELECTION_VIEW, _checked_selection(engine, dataset, selection))
-    return engine.sql("fusion/fused_matches", dataset=dataset, eps=float(eps))
+    return fuse_systems(engine, dataset, selection.drop("system", strict=False), eps=eps).drop("system")
 
 
 def fuse_fixed(engine: Engine, dataset: str, techniques: list[str], *, eps: float = EPS) -> pl.DataFrame:
@@ -103,6 +134,24 @@ def exactness_note(fused: pl.DataFrame, system: str = "fusion") -> str | None:
             f"for {n_score}")
 
 
+def _mpf_frames(p: Pipeline, candidates: list[str], folds: pl.DataFrame, size: int) -> None:
+    if size < 1:
+        raise VprError(f"--mpf-size must be at least 1, got {size}")
+    if size > len(candidates):
+        raise VprError(f"--mpf-size {size} is more than the {len(candidates)} candidate techniques")
+    p.frame("fusion_folds", folds.select(pl.col("query_id").cast(pl.Int32), pl.col("fold").cast(pl.Int32)))
+    p.frame("fusion_candidates", pl.DataFrame({"technique": sorted(set(candidates))}, schema={"technique": pl.String}))
+
+
+def add_mpf_steps(p: Pipeline, dataset: str, candidates: list[str], folds: pl.DataFrame, *, size: int = 3,
+                  system: str = "mpf") -> tuple[str, str]:
+    """Add MPF's choice per fold (`mpf_choice`) and its selection rows for `system`
+    (`mpf_selection`) to `p`; their step names."""
+    _mpf_frames(p, candidates, folds, size)
+    p.step("mpf_choice", "fusion/mpf_selection", dataset=dataset, size=int(size))
+    return "mpf_choice", p.step("mpf_selection", "fusion/fold_selection", system=system)
+
+
 def mpf_choice(engine: Engine, dataset: str, candidates: list[str], folds: pl.DataFrame, *,
                size: int = 3) -> pl.DataFrame:
     """Per held-out fold, the `size` candidates with the best training-fold accuracy.
@@ -110,14 +159,9 @@ def mpf_choice(engine: Engine, dataset: str, candidates: list[str], folds: pl.Da
     `folds` is a (query_id, fold) frame (see analytics.folds.fold_frame). Returns fold,
     technique, rank (1 = best), train_n_correct, train_n_queries, train_accuracy.
     """
-    if size < 1:
-        raise VprError(f"--mpf-size must be at least 1, got {size}")
-    if size > len(candidates):
-        raise VprError(f"--mpf-size {size} is more than the {len(candidates)} candidate techniques")
-    engine.register(FOLDS_VIEW, folds.select(pl.col("query_id").cast(pl.Int32), pl.col("fold").cast(pl.Int32)))
-    engine.register(CANDIDATES_VIEW, pl.DataFrame({"technique": sorted(set(candidates))},
-                                                  schema={"technique": pl.String}))
-    return engine.sql("fusion/mpf_selection", dataset=dataset, size=int(size))
+    with engine.pipeline("mpf") as p:
+        _mpf_frames(p, candidates, folds, size)
+        return p.fetch_one(p.step("mpf_choice", "fusion/mpf_selection", dataset=dataset, size=int(size)))
 
 
 def mpf_selection(folds: pl.DataFrame, choice: pl.DataFrame) -> pl.DataFrame:
@@ -129,20 +173,28 @@ def mpf_selection(folds: pl.DataFrame, choice: pl.DataFrame) -> pl.DataFrame:
 
 def mpf(engine: Engine, dataset: str, candidates: list[str], folds: pl.DataFrame, *,
         size: int = 3, eps: float = EPS) -> tuple[pl.DataFrame, pl.DataFrame]:
-    """The MPF baseline: (per-query fused result, per-fold choice)."""
-    choice = mpf_choice(engine, dataset, candidates, folds, size=size)
-    return fuse_selection(engine, dataset, mpf_selection(folds, choice), eps=eps), choice
+    """The MPF baseline: (per-query fused result, per-fold choice), one pipeline."""
+    check_eps(eps)
+    with engine.pipeline("mpf") as p:
+        choice_step, selection_step = add_mpf_steps(p, dataset, candidates, folds, size=size)
+        fused_step = add_fusion_steps(p, dataset, eps=eps, selection=selection_step)
+        fused, choice = p.fetch(fused_step, choice_step)
+    return fused.drop("system"), choice
 
 
 def rescue(engine: Engine, dataset: str, selection: pl.DataFrame, fused: pl.DataFrame) -> pl.DataFrame:
     """Per query: n_selected, n_selected_correct (alone), fused_correct, status (thesis fig. 5.9).
 
     status is 'rescued' (every selected technique alone wrong, fusion right), 'lost' (fusion
-    wrong although a selected technique is right), 'kept' (both right) or 'missed'.
+    wrong although a selected technique is right), 'kept' (both right) or 'missed'. With a
+    `system` column in both frames, per system (the column is kept).
     """
-    engine.register(SELECTION_VIEW, _checked_selection(engine, dataset, selection))
-    engine.register(RESULT_VIEW, fused.select(pl.col("query_id").cast(pl.Int32), pl.col("correct").cast(pl.Boolean)))
-    return engine.sql("fusion/rescue", dataset=dataset)
+    keep = "system" in selection.columns
+    system = pl.col("system").cast(pl.String) if "system" in fused.columns else pl.lit(SYSTEM)
+    result = fused.select(system.alias("system"), pl.col("query_id").cast(pl.Int32), pl.col("correct").cast(pl.Boolean))
+    out = engine.sql("fusion/rescue", dataset=dataset, inputs={
+        "fusion_selection": _checked_selection(engine, dataset, selection), "fusion_result": result})
+    return out if keep else out.drop("system")
 
 
 def rescue_counts(per_query: pl.DataFrame) -> pl.DataFrame:

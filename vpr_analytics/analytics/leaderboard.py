@@ -3,7 +3,7 @@ outcomes the lake holds (the view `system_outcomes`: each technique, each stored
 SwitchHit, SwitchFuse and its baselines, fusion and every voting scheme), against the best
 single technique.
 
-Counts come from SQL (`leaderboard/rows`, `leaderboard/best_technique`); Z, p, Holm and the
+Counts come from SQL (`leaderboard/rows`, `metrics/accuracy` and `leaderboard/best_technique`); Z, p, Holm and the
 Wilson interval from `significance`. The rows (without the reference itself) are one Holm
 family.
 """
@@ -42,8 +42,12 @@ class Reference:
 
 
 def best_reference(engine: Engine, dataset: str) -> Reference:
-    """The dataset's best single technique with its counts (SQL leaderboard/best_technique)."""
-    row = engine.sql("leaderboard/best_technique", dataset=dataset)
+    """The dataset's best single technique with its counts (SQL metrics/accuracy, then
+    leaderboard/best_technique: one query)."""
+    with engine.pipeline("best_technique") as p:
+        p.step("technique_accuracy", "metrics/accuracy", dataset=dataset)
+        p.step("best", "leaderboard/best_technique")
+        row = p.fetch_one("best")
     if row.is_empty():
         raise VprError(f"dataset {dataset!r} has no technique outcomes in the lake (ingest it first)")
     return Reference(str(row["technique"][0]), int(row["n_correct"][0]), int(row["n_queries"][0]))

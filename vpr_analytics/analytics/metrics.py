@@ -1,10 +1,11 @@
 """Metrics of docs/methods.md §1: accuracy, R@N, the PR curve, AUC-PR, PR0, RP100, EP, F1max, mAP.
 
-Every statistic is a SQL file under sql/metrics/. The PR statistics read one shape,
-`scored_outcomes(system, query_id, correct, score)`, registered with the engine: an
-ensemble's frame as given, or a dataset's techniques mapped into it by
-`metrics/technique_outcomes` (system = technique, score = top-1 score). So techniques and
-ensembles (SwitchHit, fusion, voting) are measured by the same SQL.
+Every statistic is a SQL file under sql/metrics/. The PR statistics read one shape, the
+input `scored_outcomes(system, query_id, correct, score)`: an ensemble's frame as given, or
+a dataset's techniques mapped into it by the step `metrics/technique_outcomes` (system =
+technique, score = top-1 score). So techniques and ensembles (SwitchHit, fusion, voting) are
+measured by the same SQL. `technique_metrics` is one pipeline (sqlpipeline): the outcomes,
+their PR curve, its summary, R@N and mAP as steps, three result queries.
 
 Edge rule, one for the whole family: a ratio whose denominator is zero (or unknown) is
 NULL in SQL (`x / NULLIF(d, 0)`) and becomes NaN here, with an `UndefinedMetricWarning`
@@ -20,12 +21,13 @@ from collections.abc import Sequence
 import polars as pl
 
 from ..engine import Engine
+from ..sqlpipeline import Pipeline
 from ..errors import VprError
 
 RECALL_BASES = ("all", "queries")
 DEFAULT_NS = (1, 5, 10, 20)
-OUTCOME_VIEW = "scored_outcomes"
-CURVE_VIEW = "system_pr_curve"
+OUTCOME_STEP = "scored_outcomes"  # the input name of metrics/pr_curve and metrics/pr_summary
+CURVE_STEP = "system_pr_curve"
 SYSTEM_COLUMNS = ["system", "n_queries", "n_correct", "accuracy", "auc_pr", "pr0", "rp100", "ep", "f1_max"]
 CURVE_COLUMNS = ["system", "threshold", "precision", "recall"]
 TECHNIQUE_COLUMNS = ["technique", "n_queries", "accuracy", "r_at_5", "r_at_10", "r_at_20",
@@ -91,10 +93,8 @@ def _checked_outcomes(outcomes: pl.DataFrame) -> pl.DataFrame:
     return frame
 
 
-def _register_curve(engine: Engine, outcomes: pl.DataFrame, recall_base: str, n_with_gt: int | None) -> pl.DataFrame:
-    """Register `outcomes` as scored_outcomes and its PR curve as system_pr_curve; return the curve."""
+def _check_n_with_gt(frame: pl.DataFrame, recall_base: str, n_with_gt: int | None) -> None:
     check_recall_base(recall_base)
-    frame = _checked_outcomes(outcomes)
     if recall_base == "queries":
         if n_with_gt is None:
             raise VprError("recall base 'queries' needs n_with_gt (the number of queries with non-empty GT)")
@@ -102,10 +102,13 @@ def _register_curve(engine: Engine, outcomes: pl.DataFrame, recall_base: str, n_
         if most.height and most["n"][0] > n_with_gt:
             raise VprError(f"n_with_gt {n_with_gt} is less than the {most['n'][0]} correct queries "
                            f"of system {most['system'][0]}")
-    engine.register(OUTCOME_VIEW, frame)
-    curve = engine.sql("metrics/pr_curve", recall_base=recall_base, n_with_gt=n_with_gt)
-    engine.register(CURVE_VIEW, curve)
-    return curve
+
+
+def add_pr_steps(p: Pipeline, recall_base: str, n_with_gt: int | None) -> tuple[str, str]:
+    """The PR curve and its summary as steps of `p`, over its step `scored_outcomes`; their names."""
+    p.step(CURVE_STEP, "metrics/pr_curve", recall_base=recall_base, n_with_gt=n_with_gt)
+    p.step("pr_summary", "metrics/pr_summary")
+    return CURVE_STEP, "pr_summary"
 
 
 def pr_curve_points(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str = "all",
@@ -116,7 +119,10 @@ def pr_curve_points(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str 
     Points come in sklearn's order (threshold ascending), the final point (threshold
     null, recall 0, precision 1) last. Recall is NaN (with a warning) when undefined.
     """
-    curve = _register_curve(engine, outcomes, recall_base, n_with_gt).select(CURVE_COLUMNS)
+    frame = _checked_outcomes(outcomes)
+    _check_n_with_gt(frame, recall_base, n_with_gt)
+    curve = engine.sql("metrics/pr_curve", inputs={OUTCOME_STEP: frame}, recall_base=recall_base,
+                       n_with_gt=n_with_gt).select(CURVE_COLUMNS)
     return undefined_to_nan(curve, "system", ["recall"], context="on the PR curve")
 
 
@@ -128,8 +134,12 @@ def system_metrics(engine: Engine, outcomes: pl.DataFrame, *, recall_base: str =
     `recall_base="queries"` divides TP by `n_with_gt` (queries with non-empty GT) instead
     of by the system's correct queries. Undefined values are NaN, with a warning.
     """
-    _register_curve(engine, outcomes, recall_base, n_with_gt)
-    summary = engine.sql("metrics/pr_summary").select(SYSTEM_COLUMNS)
+    frame = _checked_outcomes(outcomes)
+    _check_n_with_gt(frame, recall_base, n_with_gt)
+    with engine.pipeline("system_metrics") as p:
+        p.frame(OUTCOME_STEP, frame)
+        _, summary_step = add_pr_steps(p, recall_base, n_with_gt)
+        summary = p.fetch_one(summary_step).select(SYSTEM_COLUMNS)
     return undefined_to_nan(summary, "system", SYSTEM_COLUMNS[3:])
 
 
@@ -138,30 +148,44 @@ def queries_with_gt(engine: Engine, dataset: str) -> int:
     return int(engine.sql("metrics/queries_with_gt", dataset=dataset)["n_with_gt"][0])
 
 
+def technique_accuracy(engine: Engine, dataset: str) -> pl.DataFrame:
+    """technique, n_correct, n_queries, accuracy of every technique of `dataset` (SQL metrics/accuracy)."""
+    return engine.sql("metrics/accuracy", dataset=dataset)
+
+
 def technique_outcomes(engine: Engine, dataset: str, techniques: Sequence[str] | None = None) -> pl.DataFrame:
     """The outcomes of `dataset`'s techniques as (system, query_id, correct, score).
 
     Raises VprError when the dataset has no outcomes or a technique asked for is absent.
     """
-    frame = engine.sql("metrics/technique_outcomes", dataset=dataset)
-    if frame.is_empty():
+    names = _techniques(engine, dataset, techniques)
+    return engine.sql("metrics/technique_outcomes", dataset=dataset, techniques=names)
+
+
+def _techniques(engine: Engine, dataset: str, techniques: Sequence[str] | None) -> list[str]:
+    """`techniques` (default: all of the dataset's with outcomes), each checked to have outcomes."""
+    known = engine.query("SELECT DISTINCT technique FROM outcomes WHERE dataset = $dataset ORDER BY technique",
+                         {"dataset": dataset})["technique"].to_list()
+    if not known:
         raise VprError(f"no outcomes for dataset {dataset!r} in the lake (ingest it first)")
-    if techniques:
-        known = frame["system"].unique().sort().to_list()
-        unknown = [t for t in techniques if t not in known]
-        if unknown:
-            raise VprError(f"dataset {dataset} has no technique {unknown[0]!r}; it has: {', '.join(known)}")
-        frame = frame.filter(pl.col("system").is_in(list(techniques)))
-    return frame
+    if not techniques:
+        return known
+    unknown = [t for t in techniques if t not in known]
+    if unknown:
+        raise VprError(f"dataset {dataset} has no technique {unknown[0]!r}; it has: {', '.join(known)}")
+    return list(dict.fromkeys(techniques))
+
+
+def _cutoffs(ns: Sequence[int]) -> pl.DataFrame:
+    bad = [n for n in ns if int(n) < 1]
+    if bad:
+        raise VprError(f"R@N needs N >= 1, got {bad[0]}")
+    return pl.DataFrame({"n": [int(n) for n in dict.fromkeys(ns)]}, schema={"n": pl.Int32})
 
 
 def recall_at_n(engine: Engine, dataset: str, ns: Sequence[int] = DEFAULT_NS) -> pl.DataFrame:
     """R@N of every technique of `dataset`, long: technique, n, n_queries, n_hit, recall."""
-    bad = [n for n in ns if int(n) < 1]
-    if bad:
-        raise VprError(f"R@N needs N >= 1, got {bad[0]}")
-    parts = [engine.sql("metrics/recall_at_n", dataset=dataset, n=int(n)) for n in ns]
-    return pl.concat(parts).sort("technique", "n")
+    return engine.sql("metrics/recall_at_n", inputs={"recall_cutoffs": _cutoffs(ns)}, dataset=dataset)
 
 
 def mean_average_precision(engine: Engine, dataset: str) -> pl.DataFrame:
@@ -199,23 +223,35 @@ def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | 
     sql/metrics/recall_at_n.sql); `recall_base` selects the PR recall denominator.
     Under top-K storage everything but mAP is exact (outcomes, hence R@N for every N, come
     from the full matrix at ingest); mAP is a lower bound, with a TopKBoundWarning.
+
+    One pipeline: the technique outcomes, PR curve and summary, R@N and mAP are its steps.
     """
     check_recall_base(recall_base)
-    outcomes = technique_outcomes(engine, dataset, techniques)
+    names = _techniques(engine, dataset, techniques)
     n_with_gt = queries_with_gt(engine, dataset) if recall_base == "queries" else None
+    cut = [int(n) for n in ns if int(n) != 1]
+    with engine.pipeline("technique_metrics") as p:
+        p.step(OUTCOME_STEP, "metrics/technique_outcomes", dataset=dataset, techniques=names)
+        _, summary_step = add_pr_steps(p, recall_base, n_with_gt)
+        steps = [summary_step, "map"]
+        p.step("map", "metrics/average_precision", dataset=dataset)
+        if cut:
+            p.frame("recall_cutoffs", _cutoffs(cut))
+            p.step("recall", "metrics/recall_at_n", dataset=dataset)
+            steps.append("recall")
+        fetched = p.fetch(*steps)
+    summary, maps = fetched[0], fetched[1].filter(pl.col("technique").is_in(names))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UndefinedMetricWarning)
-        summary = system_metrics(engine, outcomes, recall_base=recall_base, n_with_gt=n_with_gt)
+        summary = undefined_to_nan(summary.select(SYSTEM_COLUMNS), "system", SYSTEM_COLUMNS[3:])
     for w in caught:
         warnings.warn(f"dataset {dataset}: {w.message}", UndefinedMetricWarning, stacklevel=2)
-    recalls = recall_at_n(engine, dataset, [n for n in ns if int(n) != 1])
-    r_cols = [f"r_at_{int(n)}" for n in ns if int(n) != 1]
-    wide = (recalls.select("technique", pl.format("r_at_{}", "n").alias("col"), "recall")
-            .pivot(on="col", index="technique", values="recall")) if recalls.height else None
+    r_cols = [f"r_at_{n}" for n in dict.fromkeys(cut)]
     frame = summary.rename({"system": "technique"}).drop("n_correct")
-    if wide is not None:
+    if cut:
+        wide = (fetched[2].select("technique", pl.format("r_at_{}", "n").alias("col"), "recall")
+                .pivot(on="col", index="technique", values="recall"))
         frame = frame.join(wide, on="technique", how="left")
-    maps = mean_average_precision(engine, dataset)
     warn_map_bounds(maps, dataset)
     frame = frame.join(maps.select("technique", "map"), on="technique", how="left")
     columns = ["technique", "n_queries", "accuracy", *r_cols, "auc_pr", "pr0", "rp100", "ep", "f1_max", "map"]

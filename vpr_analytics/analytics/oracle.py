@@ -2,7 +2,8 @@
 
 The queries x techniques outcome matrix comes from SQL (complementarity/oracle_matrix); each
 technique's column is packed into a bitset (numpy.packbits), so the union of a subset is a
-bitwise OR and its size a popcount, for all candidate subsets at once. The best subsets of
+bitwise OR and its size a popcount, for all candidate subsets at once: the one implementation
+of the oracle union (`union_counts`), for one subset (`oracle_accuracy`) as for the search. The best subsets of
 size k are found exhaustively when C(n, k) is small enough, else by greedy selection (a beam
 of width `top`: width 1 is plain greedy).
 """
@@ -147,10 +148,14 @@ def oracle_subsets(
 
 
 def oracle_accuracy(engine: Engine, dataset: str, techniques: list[str]) -> dict[str, float]:
-    """Accuracy of the union of `techniques`' correct sets, in SQL (complementarity/oracle_union)."""
+    """Accuracy of the union of `techniques`' correct sets: n_correct = queries at least one of
+    them gets right, n_queries = the queries any of them answers, oracle_accuracy = their ratio.
+    The same bitset union (`union_counts`) as the subset search, so the two never disagree."""
     if not techniques:
         raise VprError("an oracle needs at least one technique")
-    engine.register("oracle_members", pl.DataFrame({"technique": list(techniques)}, schema={"technique": pl.String}))
-    row = engine.sql("complementarity/oracle_union", dataset=dataset).row(0, named=True)
-    return {"n_correct": int(row["n_correct"] or 0), "n_queries": int(row["n_queries"]),
-            "oracle_accuracy": float(row["oracle_accuracy"] if row["oracle_accuracy"] is not None else float("nan"))}
+    members = list(dict.fromkeys(techniques))
+    matrix, names = outcome_matrix(engine, dataset, members)
+    packed = np.packbits(matrix.T.astype(bool), axis=1)
+    n_correct = int(union_counts(packed, np.arange(len(names), dtype=np.int64).reshape(1, -1))[0])
+    q = matrix.shape[0]
+    return {"n_correct": n_correct, "n_queries": q, "oracle_accuracy": n_correct / q if q else float("nan")}
