@@ -1,68 +1,52 @@
 -- name: voting/ballots
--- description: The voting profile of a dataset (docs/methods.md §6): voters are the techniques given, candidates
--- description: the refs on any voter's top-K ballot. One row per (voter, query, candidate) with
--- description: rank = 0-based position on the voter's ballot (similarity desc, ties lowest ref id),
--- description: null when the candidate is not on that ballot (it then ranks below every candidate
--- description: on it), and confidence = the voter's docs/methods.md §5 normalised similarity
--- description: max((S - min S) / (max S - min S) - 0.001, 0.001) with min/max over the query's full
--- description: similarity vector, from score_stats (exact under top-K storage too; a constant vector
--- description: gives 0.001). Top-K storage (ingest --top-k, at least the ballot depth): ballots are
--- description: exact; a candidate outside a voter's stored refs has no row here (voting/candidates
--- description: counts it with the lower bound 0.001). Confidence is computed in double and
--- description: stored as float32: every float32 in [2^-10, 1] is a multiple of 2^-33, so sums of
--- description: confidences in double are exact in any order and equal sums tie exactly.
--- description: voter = 1-based position of the technique in $techniques.
--- param: dataset     the dataset id
--- param: techniques  list of technique ids, the voters
--- param: top_k       ballot depth K (>= 1)
-WITH s AS (
-    SELECT CAST(list_position($techniques, technique) AS INTEGER) AS voter,
-           query_id, ref_id, CAST(similarity AS DOUBLE) AS similarity
-    FROM scores
-    WHERE dataset = $dataset AND list_contains($techniques, technique)
+-- description: The ballot entries of a dataset's voting profile (docs/methods.md §6): voters are
+-- description: vote_voters, candidates the refs on any voter's top-K ballot. One row per (voter, query,
+-- description: candidate) with rank = 0-based position on the voter's ballot (similarity desc, ties
+-- description: lowest ref id), null when the candidate is not on that ballot (it then ranks below
+-- description: every candidate on it), the voter's similarity and its list's lo = min and hi = max
+-- description: similarity over the full vector (score_stats), from which fusion/normalised gives the
+-- description: confidence (system = the voter's technique, for fusion/normalised). Only the rows at or
+-- description: above each list's cut (vote_cut, voting/ballot_cut) are sorted. Top-K storage (ingest
+-- description: --top-k, at least the ballot depth): ballots are exact; a candidate outside a voter's
+-- description: stored refs has no row here (voting/candidates counts it with the lower bound eps).
+-- param: dataset  the dataset id
+-- param: top_k    ballot depth K (>= 1)
+-- input: vote_voters (voter, technique)  the voters: 1-based position and technique id
+-- input: vote_cut (voter, query_id, kth_similarity)  voting/ballot_cut
+WITH vb_top AS (
+    SELECT v.voter, s.query_id, s.ref_id, s.similarity
+    FROM scores AS s
+    JOIN vote_voters AS v ON v.technique = s.technique
+    JOIN vote_cut AS c ON c.voter = v.voter AND c.query_id = s.query_id
+    WHERE s.dataset = $dataset AND s.similarity >= c.kth_similarity
 ),
-per_list AS (
-    -- max(x, n) (DuckDB: the n largest values) gives the K-th largest similarity, so that only the
-    -- rows at or above it are sorted; a portable fallback is the window of `ranked` over all of s
-    SELECT voter, query_id, list_min(max(similarity, $top_k)) AS kth_similarity
-    FROM s
-    GROUP BY voter, query_id
-),
-span AS (
-    SELECT CAST(list_position($techniques, technique) AS INTEGER) AS voter, query_id,
-           CAST(min_similarity AS DOUBLE) AS sim_min, CAST(max_similarity AS DOUBLE) AS sim_max
-    FROM score_stats
-    WHERE dataset = $dataset AND list_contains($techniques, technique)
-),
-top AS (
-    SELECT s.voter, s.query_id, s.ref_id, s.similarity
-    FROM s JOIN per_list AS p ON s.voter = p.voter AND s.query_id = p.query_id
-    WHERE s.similarity >= p.kth_similarity
-),
-ranked AS (
+vb_ranked AS (
     SELECT voter, query_id, ref_id,
            row_number() OVER (PARTITION BY voter, query_id ORDER BY similarity DESC, ref_id ASC) - 1 AS position
-    FROM top
+    FROM vb_top
 ),
-ballot AS (
-    SELECT voter, query_id, ref_id, position FROM ranked WHERE position < $top_k
+vb_ballot AS (
+    SELECT voter, query_id, ref_id, position FROM vb_ranked WHERE position < $top_k
 ),
-candidates AS (
-    SELECT DISTINCT query_id, ref_id FROM ballot
+vb_candidates AS (
+    SELECT DISTINCT query_id, ref_id FROM vb_ballot
 ),
-profile AS (
-    SELECT s.voter, s.query_id, s.ref_id, s.similarity
-    FROM s JOIN candidates AS c ON s.query_id = c.query_id AND s.ref_id = c.ref_id
+vb_profile AS (
+    SELECT v.voter, v.technique, s.query_id, s.ref_id, s.similarity
+    FROM scores AS s
+    JOIN vote_voters AS v ON v.technique = s.technique
+    JOIN vb_candidates AS c ON c.query_id = s.query_id AND c.ref_id = s.ref_id
+    WHERE s.dataset = $dataset
 )
-SELECT pr.voter,
-       list_extract($techniques, pr.voter) AS technique,
-       pr.query_id,
-       pr.ref_id,
+SELECT p.voter,
+       p.technique,
+       p.technique AS system,
+       p.query_id,
+       p.ref_id,
        CAST(b.position AS INTEGER) AS rank,
-       CAST(pr.similarity AS FLOAT) AS similarity,
-       CAST(CASE WHEN p.sim_max > p.sim_min
-                 THEN greatest((pr.similarity - p.sim_min) / (p.sim_max - p.sim_min) - 0.001, 0.001)
-                 ELSE 0.001 END AS FLOAT) AS confidence
-FROM profile AS pr
-JOIN span AS p ON pr.voter = p.voter AND pr.query_id = p.query_id
-LEFT JOIN ballot AS b ON pr.voter = b.voter AND pr.query_id = b.query_id AND pr.ref_id = b.ref_id
+       p.similarity,
+       CAST(st.min_similarity AS DOUBLE) AS lo,
+       CAST(st.max_similarity AS DOUBLE) AS hi
+FROM vb_profile AS p
+JOIN score_stats AS st ON st.dataset = $dataset AND st.technique = p.technique AND st.query_id = p.query_id
+LEFT JOIN vb_ballot AS b ON b.voter = p.voter AND b.query_id = p.query_id AND b.ref_id = p.ref_id

@@ -7,6 +7,8 @@
 -- description: a_i - a_j. Pairwise wins of i = #{j : margin > 0}; the Condorcet winner beats every
 -- description: other candidate (wins = candidates - 1). Winner = most pairwise wins (this picks the
 -- description: Condorcet winner when there is one) -> highest Borda -> lowest ref id.
+-- input: vote_ballots (voter, query_id, ref_id, rank)
+-- input: vote_candidates (query_id, ref_id, n_on_ballot, borda_points, summed_confidence)
 WITH cand AS (
     SELECT query_id, ref_id, n_on_ballot, borda_points, summed_confidence,
            rank() OVER (PARTITION BY query_id ORDER BY n_on_ballot ASC) - 1 AS n_fewer,

@@ -4,6 +4,8 @@
 -- description: preferences (ties -> higher summed confidence -> lower ref id) go to a runoff, each
 -- description: ballot counting for whichever of the two it ranks higher (a ballot ranking neither is
 -- description: exhausted); more ballots wins, ties -> higher summed confidence -> lower ref id.
+-- input: vote_ballots (voter, query_id, ref_id, rank)
+-- input: vote_candidates (query_id, ref_id, first_preferences, summed_confidence, n_voters)
 WITH ordered AS (
     SELECT query_id, ref_id, first_preferences, summed_confidence, n_voters,
            row_number() OVER (PARTITION BY query_id

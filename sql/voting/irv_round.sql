@@ -10,6 +10,8 @@
 -- description: Standing candidates with no vote are not returned: they would be eliminated one by
 -- description: one before any candidate holding a vote, each such round transferring no ballot, so
 -- description: dropping them together is the same count.
+-- input: vote_irv (voter, query_id, ref_id, rank)
+-- input: vote_candidates (query_id, ref_id, summed_confidence, borda_points)
 WITH top AS (
     SELECT voter, query_id, min(rank) AS rank FROM vote_irv GROUP BY voter, query_id
 ),

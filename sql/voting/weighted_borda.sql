@@ -4,6 +4,9 @@
 -- description: weight x (K - r); most points wins; ties -> best single rank on any ballot -> highest
 -- description: summed confidence -> lowest ref id (as the Borda count).
 -- param: top_k  ballot depth K used to build vote_ballots
+-- input: vote_ballots (voter, query_id, ref_id, rank)
+-- input: vote_candidates (query_id, ref_id, summed_confidence, best_rank)
+-- input: vote_weights (voter, query_id, weight)
 WITH tally AS (
     SELECT b.query_id, b.ref_id,
            sum(CASE WHEN b.rank IS NOT NULL THEN w.weight * ($top_k - b.rank) ELSE 0 END) AS weighted_points

@@ -4,6 +4,9 @@
 -- description: (the number of training queries it gets right, which orders voters exactly as their
 -- description: training accuracy does, all voters of a query sharing one training fold); most weight
 -- description: wins; ties -> highest summed confidence -> lowest ref id (as plurality).
+-- input: vote_ballots (voter, query_id, ref_id, rank)
+-- input: vote_candidates (query_id, ref_id, summed_confidence)
+-- input: vote_weights (voter, query_id, weight)
 WITH tally AS (
     SELECT b.query_id, b.ref_id, sum(CASE WHEN b.rank = 0 THEN w.weight ELSE 0 END) AS weighted_first
     FROM vote_ballots AS b

@@ -101,6 +101,18 @@ def fuse_systems(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps: 
         return p.fetch_one(add_fusion_steps(p, dataset, eps=eps))
 
 
+def fuse_and_rescue(engine: Engine, dataset: str, selection: pl.DataFrame, *,
+                    eps: float = EPS) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """`fuse_systems` and the rescue analysis of every system of `selection` (see `rescue`), one pipeline."""
+    check_eps(eps)
+    with engine.pipeline("fusion") as p:
+        p.frame("fusion_selection", _checked_selection(engine, dataset, selection))
+        fused = add_fusion_steps(p, dataset, eps=eps)
+        p.step("rescue", "fusion/rescue", dataset=dataset, inputs={"fusion_result": fused})
+        out = p.fetch(fused, "rescue")
+    return out[0], out[1]
+
+
 def fuse_selection(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps: float = EPS) -> pl.DataFrame:
     """Fuse, for each query, the techniques `selection` names for it (docs/methods.md §5).
 

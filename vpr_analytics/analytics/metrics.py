@@ -158,6 +158,12 @@ def technique_outcomes(engine: Engine, dataset: str, techniques: Sequence[str] |
 
     Raises VprError when the dataset has no outcomes or a technique asked for is absent.
     """
+    return alone_outcomes(engine, dataset, techniques).select("system", "query_id", "correct", "score")
+
+
+def alone_outcomes(engine: Engine, dataset: str, techniques: Sequence[str] | None = None) -> pl.DataFrame:
+    """Each technique alone as a system: system, query_id, correct, score (top-1 score),
+    match_ref_id (top-1 match), cost (1); SQL metrics/technique_outcomes, techniques checked."""
     names = _techniques(engine, dataset, techniques)
     return engine.sql("metrics/technique_outcomes", dataset=dataset, techniques=names)
 

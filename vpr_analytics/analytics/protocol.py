@@ -21,7 +21,7 @@ from ..errors import VprError
 PROTOCOLS = ("tolerance", "radius")
 DEFAULT_VALUES: dict[str, tuple[float, ...]] = {"tolerance": (0, 1, 2, 3, 4, 5, 10), "radius": (5, 10, 25, 50, 100)}
 UNITS = {"tolerance": "frames", "radius": "m"}
-SWEEP_VIEW = "sweep_values"
+SWEEP_INPUT = "sweep_values"  # the input of metrics/protocol_sweep: the values to sweep
 LIST_LENGTH = 5  # the sweep reads each query's 5 best stored refs
 SWEEP_COLUMNS = ["technique", "value", "n_queries", "r_at_1", "r_at_5"]
 
@@ -116,8 +116,8 @@ def protocol_sweep(engine: Engine, dataset: str, protocol: str, values: Sequence
     if reason:
         raise VprError(f"cannot sweep {protocol}: {reason}")
     check_lists(engine, dataset)
-    engine.register(SWEEP_VIEW, pl.DataFrame({"value": [float(v) for v in values]}, schema={"value": pl.Float64}))
-    frame = engine.sql("metrics/protocol_sweep", dataset=dataset, protocol=protocol)
+    values_frame = pl.DataFrame({"value": [float(v) for v in values]}, schema={"value": pl.Float64})
+    frame = engine.sql("metrics/protocol_sweep", inputs={SWEEP_INPUT: values_frame}, dataset=dataset, protocol=protocol)
     if frame.is_empty():
         raise VprError(f"no stored scores for dataset {dataset!r} (ingest it first)")
     return frame.select(SWEEP_COLUMNS).sort("technique", "value")

@@ -1,8 +1,9 @@
 """Significance of a difference between two systems on the same queries (docs/methods.md §7).
 
 The one place where Z, the exact p, Holm's correction and Wilson intervals are computed;
-the counts they start from come from SQL (`significance/mcnemar_counts`,
-`significance/reference_counts`, `leaderboard/rows`).
+the counts they start from come from one SQL statistic, `significance/discordant_counts`
+(over a long frame of per-query outcomes and the list of pairs to compare; the leaderboard's
+rows count the same way, `leaderboard/rows`).
 
 - `Z = (N_sf - N_fs) / sqrt(N_sf + N_fs)`, signed (positive: the first system is better), 0
   when both counts are 0; `z_significant` = |Z| >= 1.96 (the thesis's rule, kept for comparison).
@@ -33,7 +34,9 @@ Z_CRITICAL = 1.96  # z_significant = |Z| >= 1.96 (the thesis's rule)
 CONFIDENCE = 0.95  # Wilson interval of an accuracy
 PAIR_COLUMNS = ["first", "second", "n_first_only", "n_second_only", "z", "p_value", "p_holm", "significant",
                 "z_significant"]
-INPUT_VIEW = "paired_outcomes"  # the registered long frame (system, query_id, correct) the counts read
+INPUT = "paired_outcomes"  # the input of significance/discordant_counts: the long frame (system, query_id, correct)
+PAIRS = "comparison_pairs"  # its other input: the (first, second) pairs to count
+COUNT_COLUMNS = ("n_first_only", "n_second_only", "n_both", "n_neither", "n_queries")
 
 
 # --- the statistics, element-wise -------------------------------------------------------------------
@@ -192,8 +195,8 @@ def _check_long_frame(outcomes: pl.DataFrame) -> pl.DataFrame:
     return frame
 
 
-def _register(engine: Engine, outcomes: pl.DataFrame, systems: Sequence[str] | None, minimum: int = 2) -> list[str]:
-    """Register the checked frame (restricted to `systems`) as INPUT_VIEW; the systems, in order."""
+def _checked(outcomes: pl.DataFrame, systems: Sequence[str] | None, minimum: int = 2) -> tuple[pl.DataFrame, list[str]]:
+    """The checked frame (restricted to `systems`) and the systems, in order."""
     frame = _check_long_frame(outcomes)
     present = frame["system"].unique().sort().to_list()
     if systems is None:
@@ -206,20 +209,26 @@ def _register(engine: Engine, outcomes: pl.DataFrame, systems: Sequence[str] | N
         frame = frame.filter(pl.col("system").is_in(chosen))
     if len(chosen) < minimum:
         raise VprError(f"McNemar needs at least two systems, got {len(chosen)}: {', '.join(chosen) or 'none'}")
-    engine.register(INPUT_VIEW, frame)
-    return chosen
+    return frame, chosen
+
+
+def discordant_counts(engine: Engine, outcomes: pl.DataFrame, pairs: pl.DataFrame) -> pl.DataFrame:
+    """The counts of SQL significance/discordant_counts for each (first, second) row of `pairs`,
+    in that order (a pair sharing no query gets zeros); `outcomes` is (system, query_id, correct)."""
+    order = pairs.select(pl.col("first").cast(pl.String), pl.col("second").cast(pl.String))
+    counts = engine.sql("significance/discordant_counts", inputs={INPUT: outcomes, PAIRS: order.unique()})
+    return order.join(counts, on=["first", "second"], how="left", maintain_order="left").with_columns(
+        pl.col(c).fill_null(0) for c in COUNT_COLUMNS)
 
 
 def pair_counts(engine: Engine, outcomes: pl.DataFrame, systems: Sequence[str] | None = None) -> pl.DataFrame:
-    """Discordant counts per ordered pair (SQL significance/mcnemar_counts), every pair present,
-    first-major in the order of `systems` (default: sorted names)."""
-    chosen = _register(engine, outcomes, systems)
-    counts = engine.sql("significance/mcnemar_counts")
+    """Discordant counts per ordered pair, every pair present, first-major in the order of
+    `systems` (default: sorted names)."""
+    frame, chosen = _checked(outcomes, systems)
     order = pl.DataFrame({"first": [a for a in chosen for b in chosen if a != b],
-                          "second": [b for a in chosen for b in chosen if a != b]})
-    return order.join(counts, on=["first", "second"], how="left", maintain_order="left").with_columns(
-        pl.col(c).fill_null(0) for c in ("n_first_only", "n_second_only", "n_both", "n_neither", "n_queries")
-    )
+                          "second": [b for a in chosen for b in chosen if a != b]},
+                         schema={"first": pl.String, "second": pl.String})
+    return discordant_counts(engine, frame, order)
 
 
 def unordered_counts(engine: Engine, outcomes: pl.DataFrame, systems: Sequence[str] | None = None) -> pl.DataFrame:
@@ -284,27 +293,24 @@ def reference_counts(engine: Engine, outcomes: pl.DataFrame, reference: str,
                      systems: Sequence[str] | None = None) -> pl.DataFrame:
     """Each system (of `systems`, default every one but the reference) against `reference`:
     first = the system, second = the reference, n_first_only, n_second_only, n_queries
-    (SQL significance/reference_counts, on the queries both answered)."""
-    present = _register(engine, outcomes, None, minimum=1)
+    (SQL significance/discordant_counts, on the queries both answered)."""
+    frame, present = _checked(outcomes, None, minimum=1)
     if reference not in present:
         raise VprError(f"reference system {reference!r} not in the outcomes; it has: {', '.join(present)}")
     wanted = [s for s in (systems if systems is not None else present) if s != reference]
     unknown = [s for s in wanted if s not in present]
     if unknown:
         raise VprError(f"system(s) {unknown} not in the outcomes; it has: {', '.join(present)}")
-    counts = engine.sql("significance/reference_counts", reference=reference)
-    order = pl.DataFrame({"first": wanted, "second": [reference] * len(wanted)}, schema={"first": pl.String,
-                                                                                        "second": pl.String})
-    return order.join(counts, on=["first", "second"], how="left", maintain_order="left").with_columns(
-        pl.col(c).fill_null(0) for c in ("n_first_only", "n_second_only", "n_queries"))
+    order = pl.DataFrame({"first": wanted, "second": [reference] * len(wanted)},
+                         schema={"first": pl.String, "second": pl.String})
+    return discordant_counts(engine, frame, order).select("first", "second", "n_first_only", "n_second_only",
+                                                          "n_queries")
 
 
 def technique_outcomes(engine: Engine, dataset: str, techniques: list[str] | None = None) -> pl.DataFrame:
-    """The long frame (system, query_id, correct) of a dataset's techniques, from `outcomes`."""
-    frame = engine.query(
-        "SELECT technique AS system, query_id, correct FROM outcomes WHERE dataset = $dataset ORDER BY technique, query_id",
-        {"dataset": dataset},
-    )
-    if techniques is not None:
-        frame = frame.filter(pl.col("system").is_in(techniques))
-    return frame
+    """The long frame (system, query_id, correct) of a dataset's techniques (SQL metrics/technique_outcomes)."""
+    from .catalog import technique_query_counts
+
+    names = list(techniques) if techniques is not None else [t for t, _ in technique_query_counts(engine, dataset)]
+    frame = engine.sql("metrics/technique_outcomes", dataset=dataset, techniques=names)
+    return frame.select("system", "query_id", "correct")

@@ -21,9 +21,9 @@ from ..lake import Lake
 from ..schema import schema
 from . import catalog, fusion
 from .folds import fold_frame
-from .metrics import system_metrics
+from .metrics import alone_outcomes, system_metrics
 from .significance import comparison_family, with_wilson
-from .switchhit import SwitchHitConfig, switchhit_decisions
+from .switchhit import SwitchHitConfig, decide, prepare, runs_frame
 from .units import Unit, resolve_units, union_techniques
 
 SUMMARY_COLUMNS = ["system", "n_correct", "accuracy", "auc_pr", "ep"]
@@ -53,23 +53,21 @@ class SwitchFuseResult:
         return "switchfuse-" + hashlib.sha1(json.dumps(self.params, sort_keys=True).encode()).hexdigest()[:10]
 
 
-def _unit_decisions(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig,
-                    system: str) -> pl.DataFrame:
+OUTCOME_COLUMNS = ["system", "query_id", "correct", "score", "match_ref_id", "cost"]
+
+
+def _unit_decisions(decisions: pl.DataFrame, techniques: list[str], system: str) -> pl.DataFrame:
     """query_id, technique (the pick), correct, score (its posterior), system, match_ref_id, cost
-    (techniques_run) and run (the techniques whose scores it needed): SwitchHit on `techniques`.
+    (techniques_run) and ran (the techniques whose scores it needed) of one SwitchHit run.
 
     A query answered without a switch ran the primary; with switches it ran its path, or every
     member when the ranking needed them all (techniques_run says which, docs/methods.md §4)."""
-    dec = switchhit_decisions(engine, dataset, list(techniques), config)
-    return dec.select(pl.col("query_id").cast(pl.Int32), pl.col("chosen").alias("technique"), "correct",
-                      pl.col("posterior").cast(pl.Float64).alias("score"), pl.lit(system).alias("system"),
-                      pl.col("top1_ref_id").cast(pl.Int32).alias("match_ref_id"),
-                      pl.col("techniques_run").cast(pl.Int32).alias("cost"),
-                      pl.when(pl.col("techniques_run") == pl.col("path").list.len()).then(pl.col("path"))
-                      .otherwise(pl.lit(list(techniques), pl.List(pl.String))).alias("ran"))
-
-
-OUTCOME_COLUMNS = ["system", "query_id", "correct", "score", "match_ref_id", "cost"]
+    return decisions.select(pl.col("query_id").cast(pl.Int32), pl.col("chosen").alias("technique"), "correct",
+                            pl.col("posterior").cast(pl.Float64).alias("score"), pl.lit(system).alias("system"),
+                            pl.col("top1_ref_id").cast(pl.Int32).alias("match_ref_id"),
+                            pl.col("techniques_run").cast(pl.Int32).alias("cost"),
+                            pl.when(pl.col("techniques_run") == pl.col("path").list.len()).then(pl.col("path"))
+                            .otherwise(pl.lit(list(techniques), pl.List(pl.String))).alias("ran"))
 
 
 def _outcomes(frame: pl.DataFrame, system: str, cost: pl.Expr | None = None) -> pl.DataFrame:
@@ -81,35 +79,39 @@ def _outcomes(frame: pl.DataFrame, system: str, cost: pl.Expr | None = None) -> 
 
 def _alone(engine: Engine, dataset: str, techniques: list[str]) -> pl.DataFrame:
     """Each technique alone as system outcome rows (top-1 match and score, cost 1)."""
-    frame = engine.query("SELECT technique AS system, query_id, correct, CAST(top1_score AS DOUBLE) AS score, "
-                         "top1_ref_id AS match_ref_id, 1 AS cost FROM outcomes WHERE dataset = $dataset "
-                         "ORDER BY technique, query_id", {"dataset": dataset})
-    return frame.filter(pl.col("system").is_in(techniques)).with_columns(
+    return alone_outcomes(engine, dataset, techniques).with_columns(
         pl.col("query_id").cast(pl.Int64), pl.col("match_ref_id").cast(pl.Int32), pl.col("cost").cast(pl.Int32))
 
 
 def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHitConfig, *,
                mpf_size: int = 3, eps: float = fusion.EPS, source: str = "units file") -> SwitchFuseResult:
-    """Run SwitchFuse and its comparisons on `dataset` (see the module docstring)."""
+    """Run SwitchFuse and its comparisons on `dataset` (see the module docstring).
+
+    The evidence is fitted once for the units' techniques and every SwitchHit (each unit, the
+    union) is decided together; the three fusions (SwitchFuse's picks, MPF, fuse all) are one
+    query, their rescue analysis another."""
     units, notes = resolve_units(units, catalog.dataset_techniques(engine, dataset), source)
-    query_ids = catalog.dataset_query_ids(engine, dataset)
+    union = union_techniques(units)
+    query_ids = catalog.dataset_query_ids(engine, dataset, union)
     if query_ids.size == 0:
         raise VprError(f"no outcomes for dataset {dataset!r} in the lake (ingest it first)")
     folds = fold_frame(query_ids, config.folds, config.fold_order, config.seed)
-    union = union_techniques(units)
+    lists = [list(u.techniques) for u in units] + [union]
+    prepared = prepare(engine, dataset, union, config)
+    decided = decide(prepared, runs_frame(lists), config).partition_by("run", as_dict=True, include_key=False)
 
     picks, systems, ran = [], [], []
     for index, unit in enumerate(units):
         if len(unit.techniques) == 1:
             notes.append(f"unit {unit.name} has one technique in this dataset ({unit.techniques[0]}): it picks it always")
-        # a one-technique list is allowed by switchhit_decisions and equals that technique
-        dec = _unit_decisions(engine, dataset, list(unit.techniques), config, f"switchhit_{unit.name}")
+        # a one-technique list is allowed by decide and equals that technique
+        dec = _unit_decisions(decided[(index,)], list(unit.techniques), f"switchhit_{unit.name}")
         picks.append(dec.select(pl.col("query_id").cast(pl.Int32), pl.lit(unit.name).alias("unit"),
                                 pl.lit(index, pl.Int32).alias("unit_index"), "technique"))
         ran.append(dec.select("query_id", pl.col("ran").alias("technique")).explode("technique"))
         systems.append(dec.select("system", pl.col("query_id").cast(pl.Int64), "correct", "score", "match_ref_id",
                                   "cost"))
-    union_dec = _unit_decisions(engine, dataset, union, config, "switchhit_union")
+    union_dec = _unit_decisions(decided[(len(units),)], union, "switchhit_union")
     systems.append(union_dec.select("system", pl.col("query_id").cast(pl.Int64), "correct", "score", "match_ref_id",
                                     "cost"))
     # SwitchFuse's cost per query: every technique some unit ran (the fused ones among them)
@@ -117,12 +119,19 @@ def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHi
 
     selections = (pl.concat(picks).join(folds, on="query_id", how="left")
                   .select("query_id", "fold", "unit", "unit_index", "technique").sort("query_id", "unit_index"))
-    fused = fusion.fuse_selection(engine, dataset, selections.select("query_id", "technique"), eps=eps)
-    rescue = fusion.rescue(engine, dataset, selections.select("query_id", "technique"), fused)
-    mpf_fused, mpf_choice = fusion.mpf(engine, dataset, union, folds, size=min(mpf_size, len(union)), eps=eps)
+    size = min(mpf_size, len(union))
     if mpf_size > len(union):
         notes.append(f"MPF fuses all {len(union)} techniques of the units (fewer than --mpf-size {mpf_size})")
-    fuse_all = fusion.fuse_fixed(engine, dataset, union, eps=eps)
+    mpf_choice = fusion.mpf_choice(engine, dataset, union, folds, size=size)
+    selection = pl.concat([
+        selections.select(pl.lit("switchfuse").alias("system"), "query_id", "technique"),
+        fusion.mpf_selection(folds, mpf_choice).select(pl.lit("mpf").alias("system"), "query_id", "technique"),
+        fusion.fixed_selection(query_ids, union).select(pl.lit("fuse_all").alias("system"), "query_id", "technique"),
+    ])
+    fused_all, rescued = fusion.fuse_and_rescue(engine, dataset, selection, eps=eps)
+    by_system = fused_all.partition_by("system", as_dict=True, include_key=False)
+    fused, mpf_fused, fuse_all = by_system[("switchfuse",)], by_system[("mpf",)], by_system[("fuse_all",)]
+    rescue = rescued.filter(pl.col("system") == "switchfuse").drop("system")
     notes += [n for n in (fusion.exactness_note(f, name) for f, name in
                           ((fused, "switchfuse"), (mpf_fused, "mpf"), (fuse_all, "fuse_all"))) if n]
     alone = _alone(engine, dataset, union)
@@ -145,8 +154,7 @@ def switchfuse(engine: Engine, dataset: str, units: list[Unit], config: SwitchHi
     params = {**dataclasses.asdict(config), "mpf_size": mpf_size, "eps": eps, "units_file": source,
               "units": {u.name: list(u.techniques) for u in units}}
     sizes = {"switchfuse": len(union), **{f"switchhit_{u.name}": len(u.techniques) for u in units},
-             "switchhit_union": len(union), "mpf": min(mpf_size, len(union)), "fuse_all": len(union),
-             **{t: 1 for t in union}}
+             "switchhit_union": len(union), "mpf": size, "fuse_all": len(union), **{t: 1 for t in union}}
     return SwitchFuseResult(dataset, units, summary, decisions, selections, rescue, mpf_choice, outcomes,
                             params, notes, sizes)
 

@@ -14,7 +14,7 @@ from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from ..results import write_results
-from .significance import reference_counts, with_significance, with_wilson
+from .significance import discordant_counts, reference_counts, with_significance, with_wilson
 from .switchhit import SwitchHitConfig, check_techniques, decide, prepare, runs_frame
 
 SYSTEM = "switchhit"
@@ -23,10 +23,9 @@ SUMMARY_COLUMNS = ["system", "n_correct", "accuracy", "share_chosen"]
 
 def member_outcomes(engine: Engine, dataset: str, techniques: list[str]) -> pl.DataFrame:
     """(system, query_id, correct, score) of each member alone: its top-1 match and score."""
-    frame = engine.query(
-        "SELECT technique AS system, query_id, correct, CAST(top1_score AS DOUBLE) AS score "
-        "FROM outcomes WHERE dataset = $dataset ORDER BY technique, query_id", {"dataset": dataset})
-    return frame.filter(pl.col("system").is_in(techniques))
+    from .metrics import technique_outcomes
+
+    return technique_outcomes(engine, dataset, techniques).sort("system", "query_id")
 
 
 def switchhit_summary(decisions: pl.DataFrame, members: pl.DataFrame, techniques: list[str]) -> pl.DataFrame:
@@ -129,29 +128,28 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
     prepared = prepare(engine, dataset, techniques, config)
     runs = runs_frame(lists)
     decisions = decide(prepared, runs, config)
-    alone = prepared.queries.select(pl.col("technique").cast(pl.String), "query_id",
-                                    pl.col("correct").alias("member_correct"))
-    member_n = alone.group_by("technique").agg(pl.col("member_correct").sum().alias("member_n_correct"))
-    best = (runs.join(member_n, on="technique")
-            .sort(["run", "member_n_correct", "pos"], descending=[False, True, False])
-            .group_by("run", maintain_order=True).first()
-            .select("run", pl.col("technique").alias("best_member"), "member_n_correct"))
-    paired = (decisions.select("run", "query_id", "correct", "n_switches", "techniques_run")
-              .join(best, on="run")
-              .join(alone, left_on=["best_member", "query_id"], right_on=["technique", "query_id"]))
-    per_run = (paired.group_by("run").agg(
+    alone = {t: int(prepared.correct[i].sum()) for i, t in enumerate(prepared.techniques)}
+    # each run's best member: the most queries right alone, ties to the earlier in the run
+    best = [max(run, key=lambda t, run=run: (alone[t], -run.index(t))) for run in lists]
+    names = pl.DataFrame({"run": list(range(len(lists))), "primary": [r[0] for r in lists],
+                          "techniques": [",".join(r) for r in lists], "best_member": best,
+                          "best_member_n_correct": [alone[t] for t in best]},
+                         schema_overrides={"run": pl.Int32, "best_member_n_correct": pl.Int64})
+    # McNemar's counts in SQL (significance/discordant_counts): SwitchHit of each run against its best member
+    system = pl.format("switchhit:{}", "run").alias("system")
+    long = pl.concat([decisions.select(system, "query_id", "correct"),
+                      prepared.queries.select(pl.col("technique").cast(pl.String).alias("system"), "query_id",
+                                              "correct")], how="vertical_relaxed")
+    counts = discordant_counts(engine, long, names.select(system.alias("first"), pl.col("best_member").alias("second")))
+    per_run = (decisions.group_by("run").agg(
         pl.len().alias("n_queries"),
         pl.col("correct").sum().cast(pl.Int64).alias("n_correct"),
-        pl.first("best_member"), pl.first("member_n_correct").cast(pl.Int64).alias("best_member_n_correct"),
-        (pl.col("correct") & ~pl.col("member_correct")).sum().cast(pl.Int64).alias("n_first_only"),
-        (~pl.col("correct") & pl.col("member_correct")).sum().cast(pl.Int64).alias("n_second_only"),
         (pl.col("n_switches") > 0).mean().alias("share_switched"),
         pl.col("techniques_run").mean().alias("mean_techniques_run"),
-    ).sort("run"))
+    ).sort("run").join(names.select("run", "best_member", "best_member_n_correct"), on="run")
+               .with_columns(counts["n_first_only"], counts["n_second_only"]))
     per_run = with_significance(per_run, p_name="p_value")
-    names = pl.DataFrame({"run": list(range(len(lists))), "primary": [r[0] for r in lists],
-                          "techniques": [",".join(r) for r in lists]}, schema_overrides={"run": pl.Int32})
-    ranking = (names.join(per_run, on="run")
+    ranking = (names.select("run", "primary", "techniques").join(per_run, on="run")
                .with_columns((pl.col("n_correct") - pl.col("best_member_n_correct")).alias("gain_queries"),
                              (pl.col("n_correct") / pl.col("n_queries")).alias("accuracy"),
                              (pl.col("best_member_n_correct") / pl.col("n_queries")).alias("best_member_accuracy"))

@@ -7,7 +7,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import click
 import polars as pl
@@ -34,7 +34,7 @@ class Context:
     @property
     def engine(self) -> Engine:
         """The one engine of this invocation, over the lake (opened on first use): DuckDB, or
-        with --engine spark a SparkEngine, which has Engine's API."""
+        with --engine spark a SparkEngine; both implement the Engine interface."""
         if self._engine is None:
             if not self.lake_root.is_dir():
                 raise VprError(f"no lake at {self.lake_root} (ingest a dataset first, or pass --lake PATH)")
@@ -44,8 +44,8 @@ class Context:
                 reason = unavailable_reason()
                 if reason:
                     raise VprError(f"--engine spark: {reason}")
-                spark = SparkEngine(self.lake_root, master=self.spark_master, log_level="WARN" if self.debug else "FATAL")
-                self._engine = cast(Engine, spark)
+                self._engine = SparkEngine(self.lake_root, master=self.spark_master,
+                                           log_level="WARN" if self.debug else "FATAL")
             else:
                 self._engine = Engine(self.lake_root)
         return self._engine

@@ -91,10 +91,9 @@ def images_command(ctx: Context, name: str, data_dir: Path | None, technique: tu
     )
     for text in report.notes:
         note(text)
-    accuracy = ctx.engine.query(
-        "SELECT technique, avg(CAST(correct AS DOUBLE)) AS accuracy FROM outcomes WHERE dataset = $d GROUP BY technique",
-        {"d": report.dataset},
-    )
+    from ..analytics.metrics import technique_accuracy
+
+    accuracy = technique_accuracy(ctx.engine, report.dataset)
     acc = dict(zip(accuracy["technique"].to_list(), accuracy["accuracy"].to_list(), strict=True))
     emit(pl.DataFrame({
         "dataset": [report.dataset] * len(runs),

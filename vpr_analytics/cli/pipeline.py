@@ -177,10 +177,10 @@ def default_combination(lake_root: Path, dataset: str, techniques: list[str]) ->
     the three most accurate techniques (ties by id), the most accurate one as primary."""
     if all(t in techniques for t in THESIS_COMBINATION):
         return list(THESIS_COMBINATION)
+    from ..analytics.metrics import technique_accuracy
+
     with Engine(lake_root) as engine:
-        frame = engine.query(
-            "SELECT technique, avg(CAST(correct AS DOUBLE)) AS accuracy FROM outcomes WHERE dataset = $d "
-            "GROUP BY technique ORDER BY accuracy DESC, technique", {"d": dataset})
+        frame = technique_accuracy(engine, dataset).sort(["accuracy", "technique"], descending=[True, False])
     return [t for t in frame["technique"].to_list() if t in techniques][:3]
 
 

@@ -40,9 +40,8 @@ def sql_command(ctx: Context, query: str | None, sql_file: Path | None, allow_ex
     assert query is not None
     reads = check_read_only(query)  # before the engine opens: nothing runs unless every statement reads
     engine = ctx.engine
-    if hasattr(engine, "verify_reads"):
-        engine.verify_reads(reads)
-    if not allow_external and hasattr(engine, "restrict_to_lake"):
+    engine.verify_reads(reads)
+    if not allow_external:
         engine.restrict_to_lake()
     emit(engine.query(query), fmt)
 

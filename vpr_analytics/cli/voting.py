@@ -8,7 +8,7 @@ import click
 
 from ..analytics import voting
 from ..analytics.folds import FOLD_ORDERS
-from ..analytics.voting_folds import adaptive_choices
+from ..analytics.voting.folds import adaptive_choices
 from .common import (
     Context,
     dataset_option,

@@ -1,11 +1,11 @@
 """Voting beyond the thesis (docs/methods.md §6): voter weights and scheme choice from k-fold training folds.
 
 Each query is decided with what its training folds (every other fold) say: a voter's weight
-is the number of training queries it gets right (its training accuracy times the training
-size, which is the same for every voter of a fold, so the order of weighted tallies is that
-of accuracy-weighted ones and the sums stay exact integers); the adaptive scheme applies to
-a held-out fold the thesis scheme with the best training accuracy (ties -> the order of
-THESIS_SCHEMES). Adaptive chooses among the unweighted schemes only: the weighted ones would
+is the number of training queries it gets right (SQL voting/voter_weights: its training
+accuracy times the training size, which is the same for every voter of a fold, so the order
+of weighted tallies is that of accuracy-weighted ones and the sums stay exact integers); the
+adaptive scheme applies to a held-out fold the thesis scheme with the best training accuracy
+(ties -> the order of THESIS_SCHEMES). Adaptive chooses among the unweighted schemes only: the weighted ones would
 take their weights from the held-out fold when scored on a training fold.
 """
 
@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import polars as pl
 
-from ..engine import Engine
-from .folds import fold_frame
-from .voting import THESIS_SCHEMES, VoteConfig
+from ...sqlpipeline import Pipeline
+from ..folds import fold_frame
+from .schemes import THESIS_SCHEMES, WEIGHTS, VoteConfig
 
 
 def query_folds(query_ids: pl.Series, config: VoteConfig) -> pl.DataFrame:
@@ -24,28 +24,11 @@ def query_folds(query_ids: pl.Series, config: VoteConfig) -> pl.DataFrame:
     return fold_frame(ids, config.folds, config.fold_order, config.seed)
 
 
-def voter_weights(engine: Engine, dataset: str, voters: list[str], config: VoteConfig) -> pl.DataFrame:
-    """(voter, query_id, weight, training_accuracy): voter = 1-based position in `voters`."""
-    outcomes = engine.query(
-        "SELECT technique, query_id, correct FROM outcomes WHERE dataset = $dataset AND list_contains($voters, technique)",
-        {"dataset": dataset, "voters": voters},
-    )
-    folds = query_folds(outcomes["query_id"], config)
-    per_fold = (
-        outcomes.join(folds, on="query_id").group_by("technique", "fold")
-        .agg(pl.col("correct").sum().alias("fold_correct"), pl.len().alias("fold_size"))
-    )
-    training = per_fold.with_columns(
-        (pl.col("fold_correct").sum().over("technique") - pl.col("fold_correct")).alias("weight"),
-        (pl.col("fold_size").sum().over("technique") - pl.col("fold_size")).alias("training_size"),
-    )
-    index = pl.DataFrame({"technique": voters, "voter": list(range(1, len(voters) + 1))},
-                         schema={"technique": pl.String, "voter": pl.Int32})
-    return (
-        folds.join(training, on="fold").join(index, on="technique")
-        .select("voter", "query_id", pl.col("weight").cast(pl.Int64),
-                (pl.col("weight") / pl.col("training_size")).alias("training_accuracy"))
-    )
+def add_weight_step(p: Pipeline, dataset: str, query_ids: pl.Series, config: VoteConfig) -> str:
+    """The voters' weights (voting/voter_weights: voter, query_id, weight, training_accuracy) as the
+    step vote_weights of a profile's pipeline `p` (whose vote_voters it reads)."""
+    p.frame("vote_folds", query_folds(query_ids, config))
+    return p.step(WEIGHTS, "voting/voter_weights", dataset=dataset, materialise=True)
 
 
 def adaptive_choices(decisions: pl.DataFrame, config: VoteConfig) -> pl.DataFrame:
