@@ -47,9 +47,8 @@ def _metrics_case(lake: Lake, dataset: str, how: str) -> list[Row]:
     eng = Engine(lake.root)  # one session per case, as a user's (untimed: ~40 ms of views)
 
 
-    def ours():
-        eng.arrow("outcomes/outcomes", dataset=dataset)  # what ingest computes from the scores
-        return technique_metrics(eng, dataset)
+    def ours():  # the outcomes recomputed from the scores (as numpy's twin does), then the metrics
+        return technique_metrics(eng, dataset, from_scores=True)
 
     def numpy_kernel(mats, g, gq, gr):
         return {t: rn.technique_metrics(rn.outcomes(s, g), s, gq, gr) for t, s in mats.items()}

@@ -12,6 +12,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from vpr_analytics.analytics.metrics import outcomes_from_scores
 from vpr_analytics.engine import Engine
 from vpr_analytics.ingest.core import TechniqueMatrix, ingest
 from vpr_analytics.lake import Lake
@@ -69,7 +70,7 @@ def bench_outcomes() -> list[Row]:
 
 
     def ours():
-        return eng.sql("outcomes/outcomes", dataset=ds)
+        return outcomes_from_scores(eng, ds)
 
     def numpy_full():
         m, gg = load()

@@ -95,11 +95,11 @@ def bench_voting() -> list[Row]:
             continue
         # per query, on the same ballots: our scheme SQL over the registered profile vs pref_voting
         method = pref[scheme]
-        profile, _ = build_profile(eng, ds, techs, k)
+        profile = build_profile(eng, ds, techs, k)
         agreement: dict[str, float] = {}
 
-        def ours_ready(scheme=scheme, eng=eng, profile=profile):
-            return scheme_winners(eng, scheme, profile, k)
+        def ours_ready(scheme=scheme, profile=profile):
+            return scheme_winners(profile.pipeline, scheme, k)
 
         def pref_voting(method=method):
             return [method(ProfileWithTies(ranks, candidates=sorted({c for b in ranks for c in b})))
@@ -118,5 +118,6 @@ def bench_voting() -> list[Row]:
             row.extra["pref_voting_winners_contain_ours"] = agreement.get("share")
             row.extra["pref_voting_s_per_query"] = row.baseline_s / q
             row.extra["ours_s_per_query"] = row.ours_s / q
+        profile.close()
     eng.close()
     return rows

@@ -685,18 +685,18 @@ def monkeypatch_sql(monkeypatch):
     from vpr_analytics import engine
 
     seen: list[str] = []
-    run, view_sql = engine.Engine._run, engine.view_sql
+    run, view_sql = engine.DuckDBEngine._execute, engine.view_sql
 
-    def recording_run(self, what, text, params):
+    def recording_run(self, what, text, duckdb_text, params):
         seen.append(text)
-        return run(self, what, text, params)
+        return run(self, what, text, duckdb_text, params)
 
     def recording_view_sql(*args, **kwargs):
         text = view_sql(*args, **kwargs)
         seen.append(text)
         return text
 
-    monkeypatch.setattr(engine.Engine, "_run", recording_run)
+    monkeypatch.setattr(engine.DuckDBEngine, "_execute", recording_run)
     monkeypatch.setattr(engine, "view_sql", recording_view_sql)
     return seen
 

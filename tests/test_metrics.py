@@ -218,5 +218,7 @@ def test_metrics_sql_is_portable_to_spark():
     names = [n for n in sqlfiles.available() if n.startswith("metrics/")]
     assert {"metrics/recall_at_n", "metrics/pr_curve", "metrics/pr_summary", "metrics/average_precision"} <= set(names)
     for name in names:
+        if sqlfiles.load(name, dialect="spark").dialect == "spark":
+            continue  # a Spark override (tests/test_sql_inputs.py checks it means the same)
         sqlglot.transpile(sqlfiles.load(name).text, read="duckdb", write="spark",
                           unsupported_level=sqlglot.ErrorLevel.RAISE)

@@ -1,6 +1,7 @@
 """The Spark engine against DuckDB (issue 10): on the same lakes, every SQL statistic of sql/
-(each with inputs computed on DuckDB and registered in both engines, so a difference points at
-one statistic), the main analytics functions end to end (each engine on its own), and the CLI.
+(every pipeline step run in debug mode and compared on both engines, frames given to both, so
+the first difference points at one statistic), the main analytics functions end to end (each
+engine on its own), and the CLI.
 Results must be equal: same columns, dtypes and rows (in order where the SQL orders them),
 floats within 1e-9 relative. Marked `spark`: `make test` deselects these, `make test-spark`
 runs them; they skip when PySpark or Java is missing."""
@@ -74,10 +75,13 @@ def assert_same(duck: pl.DataFrame, spark: pl.DataFrame, *, ordered: bool, what:
 
 
 class Both:
-    """An engine for the analytics code that runs every statement on both engines: each
-    register goes to both, each statistic and ad hoc query runs on both with those same inputs
-    and is compared, and DuckDB's frame flows on. So each SQL statistic is checked on its own,
-    whatever the analytics around it do, and `seen` tells which ran."""
+    """An engine for the analytics code that runs every statement on both engines: each frame
+    goes to both, each statistic, pipeline step and ad hoc query runs on both and is compared,
+    and DuckDB's frame flows on. Pipelines run in debug mode on both engines, so every step is
+    compared on its own (the first step that differs is the statistic at fault), and `seen`
+    tells which statistics ran."""
+
+    debug = True
 
     def __init__(self, duck, spark):
         self.duck, self.spark = duck, spark
@@ -85,16 +89,22 @@ class Both:
         self.seen: set[str] = set()
         self.n_compared = 0
 
-    def sql(self, name: str, **params) -> pl.DataFrame:
-        a = self.duck.sql(name, **params)
-        b = self.spark.sql(name, **params)
-        assert_same(a, b, ordered=has_order(name), what=f"{name} {params}")
+    def compare(self, name: str, a: pl.DataFrame, b: pl.DataFrame, what: str) -> None:
+        assert_same(a, b, ordered=has_order(name), what=what)
         self.seen.add(name)
         self.n_compared += 1
+
+    def sql(self, name: str, /, *, inputs=None, **params) -> pl.DataFrame:
+        a = self.duck.sql(name, inputs=inputs, **params)
+        b = self.spark.sql(name, inputs=inputs, **params)
+        self.compare(name, a, b, f"{name} {params}")
         return a
 
-    def arrow(self, name: str, **params):
-        return self.sql(name, **params).to_arrow()
+    def arrow(self, name: str, /, *, inputs=None, **params):
+        return self.sql(name, inputs=inputs, **params).to_arrow()
+
+    def pipeline(self, name: str, *, debug=None) -> BothPipeline:
+        return BothPipeline(self, name)
 
     def query(self, text: str, params=None) -> pl.DataFrame:
         a = self.duck.query(text, params)
@@ -113,12 +123,51 @@ class Both:
         self.spark.refresh()
 
 
+class BothPipeline:
+    """A pipeline on each engine, in debug mode: each step is computed on both and compared."""
+
+    def __init__(self, both: Both, name: str):
+        self.both = both
+        self.a = both.duck.pipeline(name, debug=True)
+        self.b = both.spark.pipeline(name, debug=True)
+
+    def frame(self, name, data):
+        self.a.frame(name, data)
+        return self.b.frame(name, data)
+
+    def step(self, name, statistic, *, inputs=None, materialise=False, **params):
+        self.a.step(name, statistic, inputs=inputs, materialise=materialise, **params)
+        self.b.step(name, statistic, inputs=inputs, materialise=materialise, **params)
+        stat = statistic if isinstance(statistic, str) else statistic.name
+        self.both.compare(stat, self.a.fetch_one(name), self.b.fetch_one(name), f"step {name} ({stat}) {params}")
+        return name
+
+    def fetch(self, *names):
+        return self.a.fetch(*names)
+
+    def fetch_one(self, name):
+        return self.a.fetch_one(name)
+
+    def fetch_arrow(self, *names):
+        return self.a.fetch_arrow(*names)
+
+    def close(self):
+        self.a.close()
+        self.b.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
 # --- the main analytics, end to end on each engine ----------------------------------------------
 
 def analytics(engine, dataset: str, techniques: list[str], datasets: list[str]) -> dict[str, pl.DataFrame]:
     """The main analytics of every family on one engine, as frames keyed by what they are."""
     out: dict[str, pl.DataFrame] = {}
-    out["outcomes"] = engine.sql("outcomes/outcomes", dataset=dataset)
+    out["outcomes"] = metrics.outcomes_from_scores(engine, dataset)
     out["technique_metrics"] = metrics.technique_metrics(engine, dataset)
     out["technique_metrics_queries"] = metrics.technique_metrics(engine, dataset, recall_base="queries")
     members = metrics.technique_outcomes(engine, dataset)
@@ -148,9 +197,10 @@ def analytics(engine, dataset: str, techniques: list[str], datasets: list[str]) 
     out["vote_decisions"] = decisions
     out["vote_summary"] = voting.vote_summary(engine, decisions, n_voters=len(techniques), top_k=3)
     # the protocol sweep's SQL on any lake (the support checks of analytics.protocol are engine-free)
-    engine.register(protocol.SWEEP_VIEW, pl.DataFrame({"value": [0.0, 1.0, 2.0, 5.0]}))
+    values = pl.DataFrame({"value": [0.0, 1.0, 2.0, 5.0]})
     for name in protocol.PROTOCOLS:
-        out[f"sweep_{name}"] = engine.sql("metrics/protocol_sweep", dataset=dataset, protocol=name)
+        out[f"sweep_{name}"] = engine.sql("metrics/protocol_sweep", inputs={protocol.SWEEP_INPUT: values},
+                                          dataset=dataset, protocol=name)
     # each scheme once against the others, the best single technique and MPF; the leaderboard over
     # the derived views (system_runs, system_outcomes)
     out["vote_significance"] = voting.vote_significance(engine, decisions, dataset, techniques, config)
@@ -226,9 +276,10 @@ def test_empty_registered_frame_and_empty_table(make_lake, engine_pair):
     lake, dataset, techniques, _ = _random_lake(make_lake)
     duck, spark = engine_pair(lake)
     both = Both(duck, spark)
-    both.register(significance.INPUT_VIEW, pl.DataFrame(schema={"system": pl.String, "query_id": pl.Int32,
-                                                             "correct": pl.Boolean, "score": pl.Float64}))
-    assert both.sql("significance/mcnemar_counts").height == 0
+    empty = pl.DataFrame(schema={"system": pl.String, "query_id": pl.Int32, "correct": pl.Boolean, "score": pl.Float64})
+    pairs = pl.DataFrame({"first": ["a"], "second": ["b"]})
+    assert both.sql("significance/discordant_counts", inputs={significance.INPUT: empty,
+                                                                significance.PAIRS: pairs}).height == 0
     # result tables nobody wrote yet are empty typed views on both engines
     a = duck.query("SELECT * FROM complementarity_pairs")
     b = spark.query("SELECT * FROM complementarity_pairs")
@@ -264,8 +315,8 @@ def test_a_lake_given_as_a_uri(make_lake, spark_session):
     with SparkEngine(f"file://{lake.root.resolve()}", spark=spark_session) as uri_engine, \
             SparkEngine(lake.root, spark=spark_session) as path_engine:
         assert isinstance(uri_engine.root, str)
-        a = path_engine.sql("outcomes/outcomes", dataset=dataset)
-        b = uri_engine.sql("outcomes/outcomes", dataset=dataset)
+        a = metrics.outcomes_from_scores(path_engine, dataset)
+        b = metrics.outcomes_from_scores(uri_engine, dataset)
         assert a.height > 0
         assert_same(a, b, ordered=True, what="outcomes over a file:// URI")
 

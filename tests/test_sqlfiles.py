@@ -51,7 +51,7 @@ def test_every_shipped_statistic_loads():
 def test_engine_checks_params_and_wraps_errors(tmp_path):
     with Engine(tmp_path) as eng:
         with pytest.raises(VprError, match=r"parameters missing \['dataset'\]"):
-            eng.sql("outcomes/outcomes")
+            eng.sql("outcomes/stored")
         with pytest.raises(SqlError) as info:
             eng.query("SELECT no_such_column FROM scores")
         assert "no_such_column" in info.value.sql

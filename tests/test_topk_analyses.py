@@ -288,7 +288,8 @@ def test_metrics_warns_for_bounded_map(tmp_path, tied_matrices):
 def _profile(root, top_k: int):
     with Engine(root) as eng, warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ballots, candidates = build_profile(eng, "d", list(TECHS), top_k)
+        with build_profile(eng, "d", list(TECHS), top_k) as profile:
+            ballots, candidates = profile.ballots, profile.candidates
         decisions = vote_decisions(eng, "d", list(TECHS), list(THESIS_SCHEMES), VoteConfig(top_k=top_k))
     return ballots, candidates, decisions
 
@@ -339,7 +340,8 @@ def test_hand_worked_vote_with_bounded_confidence(tmp_path):
         lake = topk_lake(tmp_path / f"l{k}", "d", {"a": a, "b": b}, [[0], [1]], k)
         with Engine(lake.root) as eng, warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            _, cand = build_profile(eng, "d", ["a", "b"], 1)
+            with build_profile(eng, "d", ["a", "b"], 1) as profile:
+                cand = profile.candidates
             dec = vote_decisions(eng, "d", ["a", "b"], ["plurality"], VoteConfig(top_k=1))
         winners[k] = dec["winner_ref_id"].to_list()
         exact = cand.group_by("query_id").agg(pl.col("confidence_exact").all()).sort("query_id")

@@ -77,6 +77,7 @@ class Engine:
 
     dialect: ClassVar[str] = ""
     root: Path | str
+    debug: bool = False  # pipelines of this engine run in debug mode (vpr --debug); $VPR_SQL_DEBUG does too
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Engine:
         return super().__new__(DuckDBEngine if cls is Engine else cls)
@@ -138,15 +139,15 @@ class Engine:
 
     def _check_register(self, name: str) -> None:
         if name in self.relation_names():
-            raise VprError(f"cannot register an in-memory table as {name!r}: that is the name of a lake table "
-                           "or derived view")
+            raise VprError(f"cannot register an in-memory table as {name!r}: that is the name of a derived view "
+                           "or lake table")
         if name in declared_input_names():
             raise VprError(f"cannot register an in-memory table as {name!r}: statistics declare it as an input, "
                            "which is bound per statement (engine.sql(..., inputs={...}) or a pipeline step)")
 
     # -- the primitives a pipeline composes with ------------------------------------------------
 
-    def _render(self, statistic: str, text: str, renames: dict[str, str]) -> str:
+    def _render(self, stat: sqlfiles.SqlFile, text: str, renames: dict[str, str]) -> str:
         """The statistic's SQL `text` (DuckDB's, parameters renamed by `renames`) in this
         engine's dialect (a dialect override of the statistic, renamed alike, where there is one)."""
         raise NotImplementedError
@@ -251,7 +252,7 @@ class DuckDBEngine(Engine):
         if self._verifier is not None:
             self._verifier.named_in(with_derived(text, self._derived))
 
-    def _render(self, statistic: str, text: str, renames: dict[str, str]) -> str:
+    def _render(self, stat: sqlfiles.SqlFile, text: str, renames: dict[str, str]) -> str:
         return text
 
     def _alias(self, name: str, table: str) -> str:

@@ -221,10 +221,11 @@ class SparkEngine(Engine):
         frame.createOrReplaceTempView(table)
         self._registered[table] = None
 
-    def _render(self, statistic: str, text: str, renames: dict[str, str]) -> str:
-        stat = sqlfiles.load(statistic, dialect=DIALECT)
-        if stat.dialect == DIALECT:  # written in Spark SQL: parameters renamed alike, as :name markers
-            return named_markers(sqlfiles.rename_params(stat.text, renames))
+    def _render(self, stat: sqlfiles.SqlFile, text: str, renames: dict[str, str]) -> str:
+        if stat.path == sqlfiles.SQL_DIR / f"{stat.name}.sql":  # a file of sql/: its override, if any
+            native = sqlfiles.load(stat.name, dialect=DIALECT)
+            if native.dialect == DIALECT:  # written in Spark SQL: parameters renamed alike, as :name markers
+                return named_markers(sqlfiles.rename_params(native.text, renames))
         return to_spark(text)
 
     def _alias(self, name: str, table: str) -> str:

@@ -98,7 +98,11 @@ def check_outcomes(lake: Lake) -> list[Problem]:
         datasets = sorted({d for d, _ in full})
         for dataset in datasets:
             techs = [t for d, t in full if d == dataset]
-            again = eng.sql("outcomes/outcomes", dataset=dataset).filter(pl.col("technique").is_in(techs))
+            with eng.pipeline("lake_check") as p:  # the SQL of outcomes/outcomes, over one pass of the scores
+                p.step("gt_scores", "metrics/gt_scores", dataset=dataset)
+                p.step("list_ranks", "metrics/list_ranks", dataset=dataset)
+                again = p.fetch_one(p.step("again", "outcomes/outcomes", dataset=dataset))
+            again = again.filter(pl.col("technique").is_in(techs))
             stored = eng.query("SELECT * FROM outcomes WHERE dataset = $d ORDER BY technique, query_id", {"d": dataset})
             stored = stored.filter(pl.col("technique").is_in(techs))
             for tech in techs:

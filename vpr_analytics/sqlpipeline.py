@@ -18,7 +18,7 @@ wanted steps need (or that was added with `materialise=True`, for steps later fe
 is computed once into a temporary table first. Parameters are renamed per step (`$n` of step
 `recall_5` is bound as `$recall_5__n`), so two steps of one statistic never share a value.
 
-Debug mode (`Pipeline(debug=True)`, `VPR_SQL_DEBUG=1`, or `vpr --debug`) materialises every
+Debug mode (`Pipeline(debug=True)`, `VPR_SQL_DEBUG=1`, or `vpr --debug`: `engine.debug`) materialises every
 step on its own, in order, and logs each with its row count, its columns and its SQL (logger
 `vpr_analytics.sql`), and checks that each input has the columns the consumer declares; the
 results are the same. Temporary names are `vpr__<pipeline>_<n>_<step>`, dropped on close().
@@ -77,7 +77,12 @@ class Pipeline:
             raise VprError(f"pipeline name {name!r}: lower-case letters, digits and '_' only")
         self.engine = engine
         self.name = name
-        self.debug = debug_mode() if debug is None else debug
+        self.debug = (debug_mode() or engine.debug) if debug is None else debug
+        if self.debug and not log.hasHandlers():  # $VPR_SQL_DEBUG alone: show the steps on stderr
+            handler = logging.StreamHandler()
+            handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+            log.addHandler(handler)
+            log.setLevel(logging.INFO)
         self._id = f"{TEMP_PREFIX}{name}_{next(_COUNTER)}"
         self._steps: dict[str, _Step] = {}
         self._tables: list[str] = []
@@ -92,6 +97,18 @@ class Pipeline:
         if name in self.engine.relation_names():
             raise VprError(f"pipeline {self.name}: step name {name!r} is a lake table or derived view")
 
+    def has(self, name: str) -> bool:
+        """Whether the pipeline has a step (or frame) `name`."""
+        return name in self._steps
+
+    def fresh(self, prefix: str) -> str:
+        """An unused step name: `prefix`, else `prefix_2`, `prefix_3`, ... (a step added again)."""
+        name, n = prefix, 1
+        while name in self._steps:
+            n += 1
+            name = f"{prefix}_{n}"
+        return name
+
     def frame(self, name: str, data: pl.DataFrame | pa.Table) -> str:
         """Add an in-memory table as the step `name` (for statistics that declare it as input)."""
         self._new_name(name)
@@ -105,15 +122,17 @@ class Pipeline:
                      ", ".join(arrow.column_names))
         return name
 
-    def step(self, name: str, statistic: str, *, inputs: Mapping[str, str] | None = None,
+    def step(self, name: str, statistic: str | sqlfiles.SqlFile, *, inputs: Mapping[str, str] | None = None,
              materialise: bool = False, **params: Any) -> str:
-        """Add the statistic `statistic` (a file of sql/) as the step `name`, with `params`.
+        """Add the statistic `statistic` (the name of a file of sql/, or a loaded SqlFile) as the
+        step `name`, with `params`; returns `name`.
 
         Each declared input is bound to the step `inputs[input]`, else to the step of the same
         name. `materialise=True` computes the step once into a temporary table when first
         needed (for a step that later fetches read again)."""
         self._new_name(name)
-        stat = sqlfiles.load(statistic)
+        stat = statistic if isinstance(statistic, sqlfiles.SqlFile) else sqlfiles.load(statistic)
+        statistic = stat.name
         stat.check_params(params)
         given = dict(inputs or {})
         extra = sorted(set(given) - set(stat.inputs))
@@ -176,7 +195,7 @@ class Pipeline:
             renames = {p: f"{n}__{p}" for p in s.stat.params}
             params.update({renames[p]: v for p, v in s.params.items()})
             duck = sqlfiles.rename_params(s.stat.text, renames)
-            native = engine._render(s.stat.name, duck, renames)
+            native = engine._render(s.stat, duck, renames)
             aliases = [(i, src) for i, src in s.bindings.items() if i != src]
             if aliases:  # the statistic's own name for an input bound to a differently named step
                 wrap = ", ".join(f"{i} AS (SELECT * FROM {src})" for i, src in aliases)

@@ -10,7 +10,9 @@
 -- description: queries with a GT ref left out; when it is 0, map = map_upper is exact.
 -- description: Sums are exact, so independent of the order threads add them (docs/methods.md §1):
 -- description: each term (<= 1) is rounded to a multiple of 2^-60 and the integers summed as DECIMAL.
+-- description: The ranks come from metrics/list_ranks (stored GT refs only).
 -- param: dataset  the dataset id
+-- input: list_ranks (technique, query_id, gt_ref_id, gt_rank)  metrics/list_ranks
 WITH ap_gt AS (
     SELECT query_id, ref_id FROM ground_truth WHERE dataset = $dataset
 ),
@@ -22,24 +24,11 @@ ap_lists AS (
     FROM score_stats AS st JOIN ap_n_relevant AS n ON st.query_id = n.query_id
     WHERE st.dataset = $dataset
 ),
--- rank of each stored GT ref = 1 + the stored refs ranked above it; counting beats sorting every list
-ap_gt_scores AS (
-    SELECT s.technique, s.query_id, s.ref_id, s.similarity
-    FROM scores AS s JOIN ap_gt AS g ON s.query_id = g.query_id AND s.ref_id = g.ref_id
-    WHERE s.dataset = $dataset
-),
-ap_gt_rank AS (
-    SELECT g.technique, g.query_id, g.ref_id,
-           1 + count(*) FILTER (WHERE s.similarity > g.similarity
-                                   OR (s.similarity = g.similarity AND s.ref_id < g.ref_id)) AS ref_rank
-    FROM ap_gt_scores AS g
-    JOIN scores AS s ON s.dataset = $dataset AND s.technique = g.technique AND s.query_id = g.query_id
-    GROUP BY g.technique, g.query_id, g.ref_id
-),
 ap_hits AS (
-    SELECT technique, query_id, ref_id, ref_rank,
-           row_number() OVER (PARTITION BY technique, query_id ORDER BY ref_rank) AS n_relevant_so_far
-    FROM ap_gt_rank
+    SELECT technique, query_id, gt_ref_id AS ref_id, gt_rank AS ref_rank,
+           row_number() OVER (PARTITION BY technique, query_id ORDER BY gt_rank) AS n_relevant_so_far
+    FROM list_ranks
+    WHERE gt_ref_id IS NOT NULL
 ),
 ap_found AS (
     SELECT technique, query_id,

@@ -165,7 +165,39 @@ def alone_outcomes(engine: Engine, dataset: str, techniques: Sequence[str] | Non
     """Each technique alone as a system: system, query_id, correct, score (top-1 score),
     match_ref_id (top-1 match), cost (1); SQL metrics/technique_outcomes, techniques checked."""
     names = _techniques(engine, dataset, techniques)
-    return engine.sql("metrics/technique_outcomes", dataset=dataset, techniques=names)
+    with engine.pipeline("alone") as p:
+        results = add_outcome_steps(p, dataset)
+        return p.fetch_one(p.step("alone", "metrics/technique_outcomes", inputs={"technique_results": results},
+                                  techniques=names))
+
+
+RESULTS_STEP = "technique_results"  # the outcomes as a step, the input of technique_outcomes and recall_at_n
+
+
+def add_rank_steps(p: Pipeline, dataset: str) -> str:
+    """The ranks of metrics/list_ranks (one pass over the scores) as steps gt_scores and list_ranks
+    of `p` (added once); the name of the second."""
+    if not p.has("list_ranks"):
+        p.step("gt_scores", "metrics/gt_scores", dataset=dataset)
+        p.step("list_ranks", "metrics/list_ranks", dataset=dataset)
+    return "list_ranks"
+
+
+def add_outcome_steps(p: Pipeline, dataset: str, *, from_scores: bool = False) -> str:
+    """The dataset's outcomes as the step technique_results of `p`: as ingest stored them
+    (outcomes/stored), or with `from_scores` recomputed from the stored scores (outcomes/outcomes
+    over metrics/list_ranks, whose pass mAP shares)."""
+    if from_scores:
+        add_rank_steps(p, dataset)
+        return p.step(RESULTS_STEP, "outcomes/outcomes", dataset=dataset)
+    return p.step(RESULTS_STEP, "outcomes/stored", dataset=dataset)
+
+
+def outcomes_from_scores(engine: Engine, dataset: str) -> pl.DataFrame:
+    """The outcomes table's rows of `dataset` recomputed from its stored scores (SQL
+    outcomes/outcomes; full storage gives what ingest stored, which `vpr lake check` compares)."""
+    with engine.pipeline("outcomes") as p:
+        return p.fetch_one(add_outcome_steps(p, dataset, from_scores=True))
 
 
 def _techniques(engine: Engine, dataset: str, techniques: Sequence[str] | None) -> list[str]:
@@ -182,6 +214,15 @@ def _techniques(engine: Engine, dataset: str, techniques: Sequence[str] | None) 
     return list(dict.fromkeys(techniques))
 
 
+def _check_full_storage(engine: Engine, dataset: str, techniques: list[str]) -> None:
+    truncated = engine.query("SELECT DISTINCT technique FROM score_stats WHERE dataset = $d AND n_stored < n_refs "
+                             "ORDER BY technique", {"d": dataset})["technique"].to_list()
+    truncated = [t for t in truncated if t in techniques]
+    if truncated:
+        raise VprError(f"outcomes from the stored scores need full storage; {', '.join(truncated)} of dataset "
+                       f"{dataset} keep only their top-K refs (their stored outcomes come from the full matrices)")
+
+
 def _cutoffs(ns: Sequence[int]) -> pl.DataFrame:
     bad = [n for n in ns if int(n) < 1]
     if bad:
@@ -191,7 +232,10 @@ def _cutoffs(ns: Sequence[int]) -> pl.DataFrame:
 
 def recall_at_n(engine: Engine, dataset: str, ns: Sequence[int] = DEFAULT_NS) -> pl.DataFrame:
     """R@N of every technique of `dataset`, long: technique, n, n_queries, n_hit, recall."""
-    return engine.sql("metrics/recall_at_n", inputs={"recall_cutoffs": _cutoffs(ns)}, dataset=dataset)
+    with engine.pipeline("recall") as p:
+        add_outcome_steps(p, dataset)
+        p.frame("recall_cutoffs", _cutoffs(ns))
+        return p.fetch_one(p.step("recall", "metrics/recall_at_n"))
 
 
 def mean_average_precision(engine: Engine, dataset: str) -> pl.DataFrame:
@@ -201,7 +245,9 @@ def mean_average_precision(engine: Engine, dataset: str) -> pl.DataFrame:
     list's, and `map_upper` an upper bound; they are equal (and exact) when
     n_queries_bounded = 0, as always with full storage (sql/metrics/average_precision.sql).
     """
-    return engine.sql("metrics/average_precision", dataset=dataset)
+    with engine.pipeline("map") as p:
+        add_rank_steps(p, dataset)
+        return p.fetch_one(p.step("map", "metrics/average_precision", dataset=dataset))
 
 
 class TopKBoundWarning(UserWarning):
@@ -220,7 +266,8 @@ def warn_map_bounds(maps: pl.DataFrame, dataset: str) -> None:
 
 
 def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | None = None,
-                      recall_base: str = "all", ns: Sequence[int] = DEFAULT_NS) -> pl.DataFrame:
+                      recall_base: str = "all", ns: Sequence[int] = DEFAULT_NS, *,
+                      from_scores: bool = False) -> pl.DataFrame:
     """One row per technique of `dataset` (sorted): the metrics of docs/methods.md §1.
 
     Columns technique, n_queries, accuracy, then r_at_N for each N in `ns` other than 1
@@ -231,19 +278,25 @@ def technique_metrics(engine: Engine, dataset: str, techniques: Sequence[str] | 
     from the full matrix at ingest); mAP is a lower bound, with a TopKBoundWarning.
 
     One pipeline: the technique outcomes, PR curve and summary, R@N and mAP are its steps.
+    `from_scores` recomputes the outcomes from the stored scores instead of reading the outcomes
+    table (full storage only: the same values), sharing mAP's one pass over the scores.
     """
     check_recall_base(recall_base)
     names = _techniques(engine, dataset, techniques)
+    if from_scores:
+        _check_full_storage(engine, dataset, names)
     n_with_gt = queries_with_gt(engine, dataset) if recall_base == "queries" else None
     cut = [int(n) for n in ns if int(n) != 1]
     with engine.pipeline("technique_metrics") as p:
-        p.step(OUTCOME_STEP, "metrics/technique_outcomes", dataset=dataset, techniques=names)
+        add_rank_steps(p, dataset)
+        results = add_outcome_steps(p, dataset, from_scores=from_scores)
+        p.step(OUTCOME_STEP, "metrics/technique_outcomes", inputs={"technique_results": results}, techniques=names)
         _, summary_step = add_pr_steps(p, recall_base, n_with_gt)
         steps = [summary_step, "map"]
         p.step("map", "metrics/average_precision", dataset=dataset)
         if cut:
             p.frame("recall_cutoffs", _cutoffs(cut))
-            p.step("recall", "metrics/recall_at_n", dataset=dataset)
+            p.step("recall", "metrics/recall_at_n")
             steps.append("recall")
         fetched = p.fetch(*steps)
     summary, maps = fetched[0], fetched[1].filter(pl.col("technique").is_in(names))

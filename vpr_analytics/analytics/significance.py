@@ -309,8 +309,6 @@ def reference_counts(engine: Engine, outcomes: pl.DataFrame, reference: str,
 
 def technique_outcomes(engine: Engine, dataset: str, techniques: list[str] | None = None) -> pl.DataFrame:
     """The long frame (system, query_id, correct) of a dataset's techniques (SQL metrics/technique_outcomes)."""
-    from .catalog import technique_query_counts
+    from .metrics import technique_outcomes as alone
 
-    names = list(techniques) if techniques is not None else [t for t, _ in technique_query_counts(engine, dataset)]
-    frame = engine.sql("metrics/technique_outcomes", dataset=dataset, techniques=names)
-    return frame.select("system", "query_id", "correct")
+    return alone(engine, dataset, techniques).select("system", "query_id", "correct")

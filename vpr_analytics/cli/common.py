@@ -48,6 +48,7 @@ class Context:
                                            log_level="WARN" if self.debug else "FATAL")
             else:
                 self._engine = Engine(self.lake_root)
+            self._engine.debug = self.debug  # --debug: pipelines run step by step (sqlpipeline)
         return self._engine
 
 

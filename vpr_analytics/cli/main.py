@@ -117,7 +117,8 @@ class LazyGroup(click.Group):
 @click.group(cls=LazyGroup, lazy=LAZY_COMMANDS, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--lake", "lake", type=click.Path(path_type=Path), default=None,
               help="Lake folder (default: $VPR_LAKE or ./lake).")
-@click.option("--debug", is_flag=True, help="Show tracebacks and the SQL of failing statements.")
+@click.option("--debug", is_flag=True, help="Show tracebacks and the SQL of failing statements; run each SQL "
+              "pipeline step by step, logging every step's rows, columns and SQL.")
 @click.option("--no-wait", is_flag=True, help="Fail instead of waiting when another writer holds the lake.")
 @click.option("--engine", "engine_name", type=click.Choice(["duckdb", "spark"]), default="duckdb", show_default=True,
               help="Query engine: DuckDB on this machine, or Apache Spark (the `spark` extra and Java 17).")
@@ -135,7 +136,7 @@ def cli(click_ctx: click.Context, lake: Path | None, debug: bool, no_wait: bool,
 
     if threads is not None:  # every engine of this process (pipeline steps included) uses it
         os.environ["VPR_THREADS"] = str(threads)
-    if debug:
+    if debug:  # tracebacks, and (Context.engine) every pipeline step materialised and logged
         logging.basicConfig(level=logging.DEBUG, format="%(name)s: %(message)s")
     click_ctx.obj = Context(lake_root=lake if lake is not None else default_root(), debug=debug, no_wait=no_wait,
                             engine_name=engine_name, spark_master=spark_master)

@@ -64,19 +64,20 @@ def _winners(frame: pl.DataFrame) -> pl.DataFrame:
 def irv_winners(p: Pipeline) -> pl.DataFrame:
     """Instant runoff for every query of the profile in `p`: one SQL round over all undecided
     queries per iteration (voting/irv_round), the standing entries kept in SQL (voting/irv_standing)."""
-    standing = p.step("irv_standing_0", "voting/irv_entries", materialise=True)
-    most = p.fetch_one(p.step("irv_most", "voting/irv_size", inputs={"vote_irv": standing}))
+    base = p.fresh("irv")
+    standing = p.step(f"{base}_standing_0", "voting/irv_entries", materialise=True)
+    most = p.fetch_one(p.step(f"{base}_size", "voting/irv_size", inputs={"vote_irv": standing}))
     # every round decides a query or eliminates one of its candidates: rounds <= candidates per query
     max_rounds = int(most["n_candidates"][0] or 0) + 1
     won = []
     for i in range(max_rounds):
-        status = p.step(f"irv_round_{i}", "voting/irv_round", inputs={"vote_irv": standing}, materialise=True)
+        status = p.step(f"{base}_round_{i}", "voting/irv_round", inputs={"vote_irv": standing}, materialise=True)
         rows = p.fetch_one(status)
         won.append(rows.filter(pl.col("status") == "won").select(
             "query_id", pl.col("ref_id").alias("winner_ref_id"), "summed_confidence"))
         if not (rows["status"] == "continuing").any():
             return _winners(pl.concat(won))
-        standing = p.step(f"irv_standing_{i + 1}", "voting/irv_standing",
+        standing = p.step(f"{base}_standing_{i + 1}", "voting/irv_standing",
                           inputs={"vote_irv": standing, "irv_status": status}, materialise=True)
     raise VprError(f"instant runoff did not finish within {max_rounds} rounds (an internal error)")
 
@@ -87,5 +88,5 @@ def scheme_winners(p: Pipeline, scheme: str, top_k: int) -> pl.DataFrame:
         return irv_winners(p)
     params = {"top_k": int(top_k)} if scheme == "weighted_borda" else {}
     if scheme in ("plurality", "borda", "condorcet", "contingent", "weighted_plurality", "weighted_borda"):
-        return _winners(p.fetch_one(p.step(f"scheme_{scheme}", f"voting/{scheme}", **params)))
+        return _winners(p.fetch_one(p.step(p.fresh(f"scheme_{scheme}"), f"voting/{scheme}", **params)))
     raise VprError(f"unknown voting scheme {scheme!r}")
