@@ -131,6 +131,12 @@ class BothPipeline:
         self.a = both.duck.pipeline(name, debug=True)
         self.b = both.spark.pipeline(name, debug=True)
 
+    def has(self, name):
+        return self.a.has(name)
+
+    def fresh(self, prefix):
+        return self.a.fresh(prefix)
+
     def frame(self, name, data):
         self.a.frame(name, data)
         return self.b.frame(name, data)

@@ -186,6 +186,7 @@ class DuckDBEngine(Engine):
     """
 
     dialect = "duckdb"
+    root: Path
 
     def __init__(self, root: Path | str, *, threads: int | None = None, verify: bool = True):
         self.root = Path(root).resolve()

@@ -33,12 +33,12 @@ import pyarrow as pa
 from . import sqlfiles
 from .engine import Engine, SqlError
 from .errors import VprError
-from .readonly import Reads
 from .lake import Lake
 from .manifest import MANIFEST, Manifest
+from .readonly import Reads
 from .schema import TableSchema, all_schemas
-from .verify import Verifier
 from .sqlpipeline import to_polars
+from .verify import Verifier
 from .views import derived_views, with_derived
 
 log = logging.getLogger("vpr_analytics.sql")
@@ -257,8 +257,8 @@ class SparkEngine(Engine):
 
     def _create(self, table: str, what: str, text: str, duckdb_text: str, params: dict[str, Any], *,
                 count: bool = False) -> int | None:
-        frame = self._frame(what, text, params).cache()
-        try:
+        try:  # computed now, its lineage cut: later steps read the rows, not a growing plan
+            frame = self._frame(what, text, params).localCheckpoint(eager=True)
             rows = int(frame.count()) if count else None
         except Exception as exc:
             raise _spark_error(what, exc, text) from exc

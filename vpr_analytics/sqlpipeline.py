@@ -33,16 +33,13 @@ import re
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import polars as pl
 import pyarrow as pa
 
 from . import sqlfiles
 from .errors import VprError
-
-if TYPE_CHECKING:
-    from .engine import Engine
 
 log = logging.getLogger("vpr_analytics.sql")
 
@@ -51,6 +48,22 @@ TEMP_PREFIX = "vpr__"
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 _LEADING_WITH = re.compile(r"^\s*with\s", re.IGNORECASE)
 _COUNTER = itertools.count(1)
+
+
+class StepEngine(Protocol):
+    """What a pipeline needs of an engine: the primitives of vpr_analytics.engine.Engine."""
+
+    debug: bool
+
+    def relation_names(self) -> frozenset[str]: ...
+    def _render(self, stat: sqlfiles.SqlFile, text: str, renames: dict[str, str]) -> str: ...
+    def _alias(self, name: str, table: str) -> str: ...
+    def _execute(self, what: str, text: str, duckdb_text: str, params: dict[str, Any]) -> pa.Table: ...
+    def _create(self, table: str, what: str, text: str, duckdb_text: str, params: dict[str, Any], *,
+                count: bool = False) -> int | None: ...
+    def _put(self, table: str, data: pa.Table) -> None: ...
+    def _columns(self, table: str) -> tuple[str, ...]: ...
+    def _drop(self, table: str) -> None: ...
 
 
 def debug_mode() -> bool:
@@ -72,7 +85,7 @@ class _Step:
 class Pipeline:
     """Named SQL steps over one engine, composed into CTE queries (see the module docstring)."""
 
-    def __init__(self, engine: Engine, name: str, *, debug: bool | None = None):
+    def __init__(self, engine: StepEngine, name: str, *, debug: bool | None = None):
         if not _NAME.match(name):
             raise VprError(f"pipeline name {name!r}: lower-case letters, digits and '_' only")
         self.engine = engine

@@ -21,8 +21,8 @@ from collections.abc import Sequence
 import polars as pl
 
 from ..engine import Engine
-from ..sqlpipeline import Pipeline
 from ..errors import VprError
+from ..sqlpipeline import Pipeline
 
 RECALL_BASES = ("all", "queries")
 DEFAULT_NS = (1, 5, 10, 20)

@@ -130,7 +130,7 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
     decisions = decide(prepared, runs, config)
     alone = {t: int(prepared.correct[i].sum()) for i, t in enumerate(prepared.techniques)}
     # each run's best member: the most queries right alone, ties to the earlier in the run
-    best = [max(run, key=lambda t, run=run: (alone[t], -run.index(t))) for run in lists]
+    best = [max(run, key=lambda t, run=run: (alone[t], -run.index(t))) for run in lists]  # type: ignore[misc]
     names = pl.DataFrame({"run": list(range(len(lists))), "primary": [r[0] for r in lists],
                           "techniques": [",".join(r) for r in lists], "best_member": best,
                           "best_member_n_correct": [alone[t] for t in best]},

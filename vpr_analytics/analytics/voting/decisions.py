@@ -25,6 +25,7 @@ from .schemes import THESIS_SCHEMES, VoteConfig, parse_schemes, scheme_winners
 
 DECISION_COLUMNS = ["query_id", "scheme", "winner_ref_id", "score", "correct"]
 MPF = "mpf"  # the name of the MPF reference in vote_significance
+DEFAULT_CONFIG = VoteConfig()
 
 
 def ground_truth_pairs(engine: Engine, dataset: str) -> pl.DataFrame:
@@ -43,7 +44,7 @@ def with_outcome(winners: pl.DataFrame, gt: pl.DataFrame, scheme: str, n_voters:
 
 
 def vote_decisions(engine: Engine, dataset: str, techniques: Sequence[str], schemes: Sequence[str],
-                   config: VoteConfig = VoteConfig()) -> pl.DataFrame:
+                   config: VoteConfig = DEFAULT_CONFIG) -> pl.DataFrame:
     """One row per (scheme, query): query_id, scheme, winner_ref_id, score, correct, has_condorcet_winner.
 
     Rows follow `schemes`, then query id. `has_condorcet_winner` is null except for condorcet.
@@ -94,7 +95,7 @@ def vote_summary(engine: Engine, decisions: pl.DataFrame, *, n_voters: int, top_
 
 
 def vote_significance(engine: Engine, decisions: pl.DataFrame, dataset: str | None = None,
-                      voters: Sequence[str] | None = None, config: VoteConfig = VoteConfig()) -> pl.DataFrame:
+                      voters: Sequence[str] | None = None, config: VoteConfig = DEFAULT_CONFIG) -> pl.DataFrame:
     """McNemar (docs/methods.md §7) for every pair of schemes once (first = the better) and, given
     the dataset and voters, each scheme against the dataset's best single technique and against
     MPF over the voters (the `min(3, voters)` with the best training-fold accuracy fused, folds of

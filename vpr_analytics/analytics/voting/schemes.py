@@ -86,7 +86,8 @@ def scheme_winners(p: Pipeline, scheme: str, top_k: int) -> pl.DataFrame:
     """Winners of one scheme over the profile in `p` (the weighted ones need its vote_weights step)."""
     if scheme == "irv":
         return irv_winners(p)
-    params = {"top_k": int(top_k)} if scheme == "weighted_borda" else {}
-    if scheme in ("plurality", "borda", "condorcet", "contingent", "weighted_plurality", "weighted_borda"):
-        return _winners(p.fetch_one(p.step(p.fresh(f"scheme_{scheme}"), f"voting/{scheme}", **params)))
+    if scheme == "weighted_borda":
+        return _winners(p.fetch_one(p.step(p.fresh(f"scheme_{scheme}"), f"voting/{scheme}", top_k=int(top_k))))
+    if scheme in ("plurality", "borda", "condorcet", "contingent", "weighted_plurality"):
+        return _winners(p.fetch_one(p.step(p.fresh(f"scheme_{scheme}"), f"voting/{scheme}")))
     raise VprError(f"unknown voting scheme {scheme!r}")
