@@ -169,7 +169,7 @@ def as_duckdb(path: Path, where: Path) -> sqlfiles.SqlFile:
 
 
 def test_every_override_is_listed_here():
-    assert {_name(p) for p in OVERRIDES} == {"metrics/list_ranks", "voting/ballot_cut"}
+    assert {_name(p) for p in OVERRIDES} == {"metrics/list_tops", "voting/ballot_cut"}
 
 
 @st.composite

@@ -192,6 +192,7 @@ class DuckDBEngine(Engine):
         self.root = Path(root).resolve()
         self.verify = verify
         self.con = duckdb.connect(":memory:")
+        self.con.execute("SET enable_progress_bar = false")  # long queries print nothing to the terminal
         threads = threads or default_threads()
         if threads:
             self.con.execute(f"SET threads = {int(threads)}")

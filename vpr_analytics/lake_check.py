@@ -100,7 +100,8 @@ def check_outcomes(lake: Lake) -> list[Problem]:
             techs = [t for d, t in full if d == dataset]
             with eng.pipeline("lake_check") as p:  # the SQL of outcomes/outcomes, over one pass of the scores
                 p.step("gt_scores", "metrics/gt_scores", dataset=dataset)
-                p.step("list_ranks", "metrics/list_ranks", dataset=dataset)
+                p.step("gt_ranks", "metrics/gt_ranks", dataset=dataset)
+                p.step("list_tops", "metrics/list_tops", dataset=dataset)
                 again = p.fetch_one(p.step("again", "outcomes/outcomes", dataset=dataset))
             again = again.filter(pl.col("technique").is_in(techs))
             stored = eng.query("SELECT * FROM outcomes WHERE dataset = $d ORDER BY technique, query_id", {"d": dataset})

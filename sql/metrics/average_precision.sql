@@ -10,9 +10,9 @@
 -- description: queries with a GT ref left out; when it is 0, map = map_upper is exact.
 -- description: Sums are exact, so independent of the order threads add them (docs/methods.md §1):
 -- description: each term (<= 1) is rounded to a multiple of 2^-60 and the integers summed as DECIMAL.
--- description: The ranks come from metrics/list_ranks (stored GT refs only).
+-- description: The ranks come from metrics/gt_ranks (stored GT refs only).
 -- param: dataset  the dataset id
--- input: list_ranks (technique, query_id, gt_ref_id, gt_rank)  metrics/list_ranks
+-- input: gt_ranks (technique, query_id, gt_ref_id, gt_rank)  metrics/gt_ranks
 WITH ap_gt AS (
     SELECT query_id, ref_id FROM ground_truth WHERE dataset = $dataset
 ),
@@ -27,8 +27,7 @@ ap_lists AS (
 ap_hits AS (
     SELECT technique, query_id, gt_ref_id AS ref_id, gt_rank AS ref_rank,
            row_number() OVER (PARTITION BY technique, query_id ORDER BY gt_rank) AS n_relevant_so_far
-    FROM list_ranks
-    WHERE gt_ref_id IS NOT NULL
+    FROM gt_ranks
 ),
 ap_found AS (
     SELECT technique, query_id,

@@ -175,20 +175,21 @@ RESULTS_STEP = "technique_results"  # the outcomes as a step, the input of techn
 
 
 def add_rank_steps(p: Pipeline, dataset: str) -> str:
-    """The ranks of metrics/list_ranks (one pass over the scores) as steps gt_scores and list_ranks
-    of `p` (added once); the name of the second."""
-    if not p.has("list_ranks"):
+    """The ranks of every stored GT ref (metrics/gt_ranks, one pass over the scores) as steps
+    gt_scores and gt_ranks of `p` (added once); the name of the second."""
+    if not p.has("gt_ranks"):
         p.step("gt_scores", "metrics/gt_scores", dataset=dataset)
-        p.step("list_ranks", "metrics/list_ranks", dataset=dataset)
-    return "list_ranks"
+        p.step("gt_ranks", "metrics/gt_ranks", dataset=dataset)
+    return "gt_ranks"
 
 
 def add_outcome_steps(p: Pipeline, dataset: str, *, from_scores: bool = False) -> str:
     """The dataset's outcomes as the step technique_results of `p`: as ingest stored them
     (outcomes/stored), or with `from_scores` recomputed from the stored scores (outcomes/outcomes
-    over metrics/list_ranks, whose pass mAP shares)."""
+    over metrics/list_tops and metrics/gt_ranks, whose pass mAP shares)."""
     if from_scores:
         add_rank_steps(p, dataset)
+        p.step("list_tops", "metrics/list_tops", dataset=dataset)
         return p.step(RESULTS_STEP, "outcomes/outcomes", dataset=dataset)
     return p.step(RESULTS_STEP, "outcomes/stored", dataset=dataset)
 
