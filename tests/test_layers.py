@@ -32,10 +32,7 @@ LAYERS: list[tuple[int, str, tuple[str, ...]]] = [
 ]
 # circles that exist today and are removed by another change; each must still be a circle while
 # its modules exist (once they are gone, the entry is moot: delete it)
-KNOWN_CYCLES: list[tuple[set[str], str]] = [
-    ({"vpr_analytics.analytics.voting", "vpr_analytics.analytics.voting_folds"},
-     "issue 19 part A makes voting a package whose modules import downward only"),
-]
+KNOWN_CYCLES: list[tuple[set[str], str]] = []
 
 
 def module_name(path: Path) -> str:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import click
 
 from ..analytics import voting
-from ..analytics.voting_folds import adaptive_choices
+from ..analytics.voting.folds import adaptive_choices
 from ..runs.voting import run_vote
 from ..settings import MpfSettings, VoteSettings
 from .common import Context, emit, format_option, note, pass_ctx, require_dataset, require_techniques
