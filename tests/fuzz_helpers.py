@@ -32,7 +32,7 @@ from hypothesis import strategies as st
 from numpy.lib import format as npformat
 
 from vpr_analytics.cli.main import cli
-from vpr_analytics.errors import VprError
+from vpr_analytics.errors import VprError, one_line
 
 SUBPROCESS_TIMEOUT = 30  # seconds: a run that takes longer counts as a hang
 INPROCESS_TIMEOUT = 30
@@ -82,7 +82,7 @@ def invoke(args: list[str]) -> Outcome:
     if not isinstance(exc, VprError):
         tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
         raise AssertionError(f"internal error for vpr {args}: {type(exc).__name__}: {exc}\n{tb}")
-    return Outcome(1, result.output, f"Error: {exc}")
+    return Outcome(1, result.output, f"Error: {one_line(str(exc))}")  # as main() prints it
 
 
 def assert_clean_error(outcome: Outcome) -> None:

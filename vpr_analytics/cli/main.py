@@ -20,7 +20,7 @@ from pathlib import Path
 import click
 
 from .. import __version__
-from ..errors import VprError
+from ..errors import VprError, one_line
 from .options import VprOption, option
 
 _M = "vpr_analytics.cli."
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> None:
         exc.show()
         sys.exit(exc.exit_code)
     except VprError as exc:
-        click.echo(click.style("Error: ", fg="red", bold=True) + str(exc), err=True)
+        click.echo(click.style("Error: ", fg="red", bold=True) + one_line(str(exc)), err=True)
         if debug:
             sql = getattr(exc, "sql", None)
             if sql:
@@ -168,6 +168,6 @@ def main(argv: list[str] | None = None) -> None:
     except Exception as exc:  # an unexpected failure is still one line unless --debug
         if debug:
             traceback.print_exc()
-        click.echo(click.style("Error: ", fg="red", bold=True) + f"internal error: {type(exc).__name__}: {exc} "
-                   "(rerun with --debug for the traceback)", err=True)
+        message = f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)"
+        click.echo(click.style("Error: ", fg="red", bold=True) + one_line(message), err=True)
         sys.exit(1)
