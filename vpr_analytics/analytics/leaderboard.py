@@ -20,7 +20,7 @@ from ..errors import VprError
 from .significance import with_significance, with_wilson
 
 TECHNIQUE = "technique"
-ENSEMBLE_FAMILIES = ("switchhit", "switchfuse", "fusion", "voting")  # display order; others follow by name
+ENSEMBLE_FAMILIES = ("switchhit", "switchfuse", "selection", "fusion", "voting")  # display order; others follow by name
 COLUMNS = ["system", "family", "run_id", "n_queries", "n_correct", "accuracy", "accuracy_low", "accuracy_high",
            "cost", "delta", "delta_queries", "n_sf", "n_fs", "z", "p", "p_holm", "significant", "z_significant",
            "n_techniques", "reference"]

@@ -25,7 +25,7 @@ from .options import dataset_option, option, save_option
 def leaderboard_command(ctx: Context, datasets: tuple[str, ...], latest: bool, families: tuple[str, ...],
                         save: bool, fmt: str) -> None:
     """Every system of the dataset (each technique, each stored run of SwitchHit, SwitchFuse,
-    fusion and voting), sorted by accuracy, cost and name, against the best single technique.
+    calibrated selection, fusion and voting), sorted by accuracy, cost and name, against the best single technique.
 
     Columns: n_correct, accuracy with its Wilson 95 % interval (accuracy_low, accuracy_high),
     cost (techniques run per query), delta (accuracy minus the best technique's), n_sf / n_fs

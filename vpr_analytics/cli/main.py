@@ -52,7 +52,7 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
     "mcnemar": LazyCommand((_M + "significance",),
                            "Every pair of techniques once (first = the better): N_sf, N_fs, Z, exact p, Holm's p_holm."),
     "leaderboard": LazyCommand((_M + "leaderboard",), "Every system of the dataset (each technique, each stored run of "
-                               "SwitchHit, SwitchFuse, fusion and voting), sorted by accuracy, cost and name, against "
+                               "SwitchHit, SwitchFuse, calibrated selection, fusion and voting), sorted by accuracy, cost and name, against "
                                "the best single technique."),
     "fuse": LazyCommand((_M + "fusion",),
                         "Fuse a fixed set of techniques for every query: normalise, sum, argmax (docs/methods.md §5)."),
@@ -62,6 +62,10 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
                             "likelihoods, posterior, Bayes factor."),
     "switchhit": LazyCommand((_M + "switchhit",), "SwitchHit (docs/methods.md §4): primary first, switch while the "
                              "posterior is <= theta."),
+    "confidence": LazyCommand((_M + "confidence",), "How well top1, margin, ratio and zscore predict a correct match "
+                              "(docs/methods.md §12): AUC-PR, AUROC, ECE, Brier."),
+    "select": LazyCommand((_M + "confidence",), "Calibrated selection (docs/methods.md §12): per query, the technique "
+                          "whose calibrated p is highest, or a cascade."),
     "vote": LazyCommand((_M + "voting",), "Elect a reference per query by voting among techniques; print accuracy, "
                         "AUC-PR, EP per scheme."),
     "report": LazyCommand((_M + "report",), "Write one self-contained HTML report (opens offline) of what the lake "

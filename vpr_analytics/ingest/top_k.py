@@ -52,6 +52,9 @@ def _stats(start: int, block: np.ndarray, n_stored: int, kth: np.ndarray) -> dic
         "min_similarity": block.min(axis=1),
         "max_similarity": block.max(axis=1),
         "kth_similarity": kth.astype(np.float32, copy=False),
+        # docs/methods.md §12 (zscore): over the FULL vector, so exact whatever is stored
+        "mean_similarity": block.mean(axis=1, dtype=np.float64),
+        "sd_similarity": block.std(axis=1, dtype=np.float64),
     }
 
 

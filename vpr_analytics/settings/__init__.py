@@ -8,6 +8,9 @@ declared anywhere else.
 from __future__ import annotations
 
 from .analyses import (
+    CalibrationSettings,
+    ConfidenceSettings,
+    SelectSettings,
     EvidenceSettings,
     EvidenceTableSettings,
     FoldSettings,
@@ -24,11 +27,11 @@ from .ingest import GtRequest, ScoresSettings, StorageSettings, TutorialSettings
 ALL: tuple[type[Settings], ...] = (
     FoldSettings, EvidenceSettings, EvidenceTableSettings, SwitchHitSettings, MpfSettings, SwitchFuseSettings,
     VoteSettings, MetricsSettings, OracleSettings, GtRequest, ScoresSettings, StorageSettings, TutorialSettings,
-    VmeSettings,
+    VmeSettings, CalibrationSettings, ConfidenceSettings, SelectSettings,
 )
 
 __all__ = [
-    "ALL", "EvidenceSettings", "EvidenceTableSettings", "FoldSettings", "GtRequest", "MetricsSettings", "MpfSettings",
+    "ALL", "CalibrationSettings", "ConfidenceSettings", "SelectSettings", "EvidenceSettings", "EvidenceTableSettings", "FoldSettings", "GtRequest", "MetricsSettings", "MpfSettings",
     "OracleSettings", "ScoresSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
     "SwitchHitSettings", "TutorialSettings", "VmeSettings", "VoteSettings",
 ]

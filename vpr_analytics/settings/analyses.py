@@ -5,7 +5,8 @@ has one declaration however many analyses use it: `FoldSettings` (k-fold
 cross-validation: SwitchHit, SwitchFuse, MPF, voting's weighted and adaptive schemes,
 the evidence table), `EvidenceSettings` (docs/methods.md §3), `SwitchHitSettings`
 (§4, holds both), `SwitchFuseSettings` (§5: SwitchHit's settings, MPF's and the units),
-`VoteSettings` (§6), `MetricsSettings` (§1), `OracleSettings` (§2).
+`VoteSettings` (§6), `MetricsSettings` (§1), `OracleSettings` (§2), `CalibrationSettings`,
+`ConfidenceSettings` and `SelectSettings` (§12).
 """
 
 from __future__ import annotations
@@ -17,8 +18,11 @@ from .base import Settings, like, setting
 
 FOLD_ORDERS = ("contiguous", "interleaved", "random")
 LIKELIHOODS = ("bayes", "thesis")
-CALIBRATIONS = ("minmax", "raw")
-EVIDENCES = ("top1", "margin")
+CALIBRATIONS = ("minmax", "raw", "isotonic")
+BIN_CALIBRATIONS = ("minmax", "raw")  # the docs/methods.md §3 calibrations of z before binning
+EVIDENCES = ("top1", "margin", "ratio", "zscore")  # the confidence estimators of docs/methods.md §12
+CONFIDENCE_CALIBRATIONS = ("isotonic", "bins")
+SELECT_MODES = ("argmax", "cascade")
 RANKINGS = ("query", "dataset")
 REFERENCES = ("primary", "current")
 ORDERS = ("complementarity", "sequential")
@@ -44,9 +48,13 @@ class EvidenceSettings(Settings):
     likelihood: str = setting("bayes", "bayes: smoothed (W_b + alpha)/(W + alpha B); thesis: W_b / X_b.",
                               choices=LIKELIHOODS)
     alpha: float = setting(1.0, "Smoothing of the bayes likelihood.", low=0)
-    calibration: str = setting("minmax", "minmax: training min-max, clipped; raw: score clipped to [0, 1].",
+    calibration: str = setting("minmax", "minmax: training min-max, clipped, then binned; raw: score clipped to "
+                                         "[0, 1], then binned; isotonic: the posterior is the isotonic calibrator "
+                                         "fitted on the training folds (docs/methods.md §12), no bins.",
                                choices=CALIBRATIONS)
-    evidence: str = setting("top1", "top1: top-1 score; margin: top-1 minus top-2 score.", choices=EVIDENCES)
+    evidence: str = setting("top1", "top1: top-1 score s1; margin: s1 - s2; ratio: 1 - (s2 - min) / (s1 - min); "
+                                    "zscore: (s1 - mean) / sd over all refs (docs/methods.md §12).",
+                            choices=EVIDENCES)
 
 
 @dataclass(frozen=True)
@@ -71,6 +79,45 @@ class SwitchHitSettings(EvidenceSettings, FoldSettings):
 
     def evidence_config(self) -> EvidenceSettings:
         return self.part(EvidenceSettings)
+
+
+@dataclass(frozen=True)
+class CalibrationSettings(FoldSettings):
+    """Cross-validated calibration of a confidence estimator into p(q) (docs/methods.md §12)."""
+
+    calibration: str = setting("isotonic", "isotonic: isotonic regression on the training folds; bins: the "
+                                           "docs/methods.md §3 posterior (--bins, --likelihood, --alpha, "
+                                           "--bin-calibration).", choices=CONFIDENCE_CALIBRATIONS)
+    bins: int = like(EvidenceSettings, "bins")
+    likelihood: str = like(EvidenceSettings, "likelihood")
+    alpha: float = like(EvidenceSettings, "alpha")
+    bin_calibration: str = like(EvidenceSettings, "calibration", flag="--bin-calibration",
+                                choices=BIN_CALIBRATIONS,
+                                help="With --calibration bins: minmax (training min-max, clipped) or raw (clipped).")
+
+    def evidence_settings(self, estimator: str) -> EvidenceSettings:
+        """The evidence settings that calibrate `estimator` this way."""
+        return EvidenceSettings(bins=self.bins, likelihood=self.likelihood, alpha=self.alpha, evidence=estimator,
+                                calibration="isotonic" if self.calibration == "isotonic" else self.bin_calibration)
+
+
+@dataclass(frozen=True)
+class ConfidenceSettings(CalibrationSettings):
+    """`vpr confidence`: how well each estimator predicts correct(q) (docs/methods.md §12)."""
+
+    estimator: str = setting("all", "The estimator to assess, or all four.", choices=("all", *EVIDENCES))
+
+
+@dataclass(frozen=True)
+class SelectSettings(CalibrationSettings):
+    """Calibrated selection over an ordered technique list (docs/methods.md §12)."""
+
+    mode: str = setting("argmax", "argmax: run every technique, answer with the highest p; cascade: in order, "
+                                  "accept the first with p > theta, else the highest p.", choices=SELECT_MODES)
+    threshold: float = like(SwitchHitSettings, "threshold", help="Cascade: accept a technique if its p > theta.")
+    estimator: str = setting("margin", "The confidence estimator; auto: per outer fold, the estimator whose "
+                                       "selection is most accurate on the training folds (nested).",
+                             choices=(*EVIDENCES, "auto"))
 
 
 @dataclass(frozen=True)
