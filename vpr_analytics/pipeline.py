@@ -35,9 +35,11 @@ from .runs.fusion import run_fuse, run_switchfuse
 from .runs.leaderboard import run_leaderboard
 from .runs.metrics import run_metrics, run_sweep
 from .runs.pairs import run_complementarity, run_mcnemar, run_oracle
+from .runs.confidence import run_confidence, run_select
 from .runs.switching import run_switchhit
 from .runs.voting import run_vote
-from .settings import OracleSettings
+from .settings import OracleSettings, SelectSettings
+from .settings.analyses import SELECT_MODES
 from .slug import slugify
 
 THESIS_COMBINATION = ["netvlad", "amosnet", "cohog"]  # one of the thesis's Corridor combinations (docs/methods.md §4)
@@ -223,6 +225,16 @@ def analysis_steps(lake: Lake | Path, dataset: str, techniques: list[str], switc
         run_switchhit(engine, lake, dataset, combo or default_combination(done["metrics"], techniques), wait=wait)
 
     steps.append(Step("switchhit " + (",".join(combo) if combo else "(default combination)"), switch))
+    steps.append(Step("confidence", lambda e, lk: run_confidence(e, lk, dataset, techniques, wait=wait),
+                      optional=True))
+
+    def select(mode: str) -> Callable[[Engine, Lake], Any]:
+        def step(engine: Engine, lake: Lake) -> None:  # on SwitchHit's list, to compare the two
+            run_select(engine, lake, dataset, combo or default_combination(done["metrics"], techniques),
+                       SelectSettings(mode=mode), wait=wait)
+        return step
+
+    steps += [Step(f"select {mode}", select(mode), optional=True) for mode in SELECT_MODES]
     steps.append(Step("switchfuse", lambda e, lk: run_switchfuse(e, lk, dataset, wait=wait), optional=True))
     steps.append(Step("fuse", lambda e, lk: run_fuse(e, lk, dataset, techniques, wait=wait), optional=True))
     steps.append(Step("vote", lambda e, lk: run_vote(e, lk, dataset, techniques, ALL_SCHEMES, wait=wait),

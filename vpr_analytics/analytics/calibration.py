@@ -154,11 +154,11 @@ def calibrated(engine: Engine, dataset: str, techniques: list[str], evidence: Ev
 def isotonic_calibrated(values: pl.DataFrame, training: pl.DataFrame, test: pl.DataFrame) -> pl.DataFrame:
     """The isotonic part of `calibrated`, from VALUE_COLUMNS and the (model, query_id) frames."""
     parts = []
-    train_sets = {int(m[0]): frame["query_id"] for m, frame in training.group_by("model")}
-    test_sets = {int(m[0]): frame["query_id"] for m, frame in test.group_by("model")}
+    train_sets = {int(m[0]): frame["query_id"].to_list() for m, frame in training.group_by("model")}
+    test_sets = {int(m[0]): frame["query_id"].to_list() for m, frame in test.group_by("model")}
     for (tech,), rows in values.sort("query_id").group_by("technique", maintain_order=True):
         for model in sorted(test_sets):
-            fit_rows = rows.filter(pl.col("query_id").is_in(train_sets.get(model, pl.Series([], dtype=pl.Int32))))
+            fit_rows = rows.filter(pl.col("query_id").is_in(train_sets.get(model, [])))
             if fit_rows.height == 0:
                 raise VprError(f"model {model} has no training query for technique {tech!r}")
             y = fit_rows["correct"].cast(pl.Float64).to_numpy()

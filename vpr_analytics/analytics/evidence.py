@@ -148,6 +148,9 @@ def evidence_table(engine: Engine, dataset: str, technique: str, config: Evidenc
     """The per-bin table of one technique (columns BIN_COLUMNS): trained on the whole dataset,
     or with `folds` = k on every fold but `fold` (all k models when `fold` is None)."""
     training = test = None
+    if config.calibration == "isotonic":
+        raise VprError("--calibration isotonic has no bins: the per-bin table needs minmax or raw "
+                       "(vpr confidence --reliability shows the isotonic calibration)")
     if folds is not None:
         _choice("--evidence", config.evidence, EVIDENCES)
         split = fold_frame(evidence_queries(engine, dataset, [technique]), folds, fold_order, seed)

@@ -29,6 +29,7 @@ from ..settings.analyses import RANKINGS as RANKINGS
 from ..settings.analyses import REFERENCES as REFERENCES
 from ..settings.analyses import SwitchHitSettings
 from ..sqlpipeline import Pipeline
+from .calibration import calibrated, estimator_values
 from .evidence import add_evidence_steps, cross_validation_split, evidence_queries, safe_ratio
 from .folds import fold_frame
 
@@ -73,12 +74,32 @@ def prepare(engine: Engine, dataset: str, techniques: list[str], config: SwitchH
     ids = evidence_queries(engine, dataset, techniques)
     folds = fold_frame(ids, int(config.folds), config.fold_order, int(config.seed))
     training, test = cross_validation_split(folds)
+    if config.calibration == "isotonic":  # the posterior from the isotonic calibrator instead of bins
+        return _prepare_isotonic(engine, dataset, techniques, config, training, test)
     with engine.pipeline("switchhit") as p:
         _, query_step = add_evidence_steps(p, dataset, techniques, config.evidence_config(), training, test)
         key_step = add_ranking_step(p, config, query_step)
         fetched = p.fetch(query_step, *([key_step] if key_step else []))
     queries = fetched[0].rename({"model": "fold"})
     return assemble(queries, fetched[1] if key_step else None, config)
+
+
+def _prepare_isotonic(engine: Engine, dataset: str, techniques: list[str], config: SwitchHitConfig,
+                      training: pl.DataFrame, test: pl.DataFrame) -> Prepared:
+    """`prepare` under --calibration isotonic (docs/methods.md §12): each query's posterior is the
+    isotonic calibrator of the other folds, its likelihoods p / P(M) and (1 - p) / (1 - P(M)); the
+    ranking keys are computed from them as from the binned evidence."""
+    queries = calibrated(engine, dataset, techniques, config.evidence_config(), training, test).rename(
+        {"model": "fold", "p": "posterior"})
+    keys = None
+    if config.order == "complementarity":
+        if config.ranking == "query":
+            keys = engine.sql("switching/query_complementarity", inputs={"switching_query_evidence": queries})
+        else:
+            values = estimator_values(engine, dataset, techniques, config.evidence)
+            keys = engine.sql("switching/dataset_complementarity",
+                              inputs={"evidence_values": values, "evidence_training": training})
+    return assemble(queries, keys, config)
 
 
 def add_ranking_step(p: Pipeline, config: SwitchHitConfig, query_step: str) -> str | None:
