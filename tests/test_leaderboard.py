@@ -218,6 +218,11 @@ def independent(root: Path, dataset: str) -> tuple[str, dict[tuple[str, str, str
     for (run, combo), part in decisions.sort("query_id").group_by(["run", "combination"]):
         systems[("switchhit", f"switchhit:{combo}", run)] = (part["query_id"].to_numpy(), part["correct"].to_numpy(),
                                                              float(part["techniques_run"].mean()))
+    selected = on(_stored(root, "selection_decisions"))
+    for (run, mode, combo), part in selected.sort("query_id").group_by(["run", "mode", "combination"]):
+        systems[("selection", f"select_{mode}:{combo}", run)] = (part["query_id"].to_numpy(),
+                                                                 part["correct"].to_numpy(),
+                                                                 float(part["techniques_run"].mean()))
     votes, meta = on(_stored(root, "vote_decisions")), on(_stored(root, "vote_summary"))
     voters = {(r["run"], r["scheme"]): r["n_voters"] for r in meta.iter_rows(named=True)}
     for (run, scheme), part in votes.sort("query_id").group_by(["run", "scheme"]):
@@ -266,7 +271,7 @@ def test_real_leaderboard_equals_an_independent_computation(analysed, dataset):
     assert board["reference"][0] == reference
     got = {(r["family"], r["system"], r["run_id"]): r for r in board.iter_rows(named=True)}
     assert set(got) == set(want)
-    assert {k[0] for k in got} == {"technique", "switchhit", "switchfuse", "fusion", "voting"}
+    assert {k[0] for k in got} == {"technique", "switchhit", "switchfuse", "selection", "fusion", "voting"}
     for key, w in want.items():
         g = got[key]
         assert (g["n_correct"], g["n_queries"], g["n_sf"], g["n_fs"]) == (w["n_correct"], w["n_queries"], w["n_sf"],

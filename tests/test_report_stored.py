@@ -29,6 +29,7 @@ from vpr_analytics.cli.main import main
 from vpr_analytics.engine import Engine
 from vpr_analytics.lake import Lake
 from vpr_analytics.pipeline import ORACLE_SIZES, THESIS_COMBINATION, run_analyses
+from vpr_analytics.settings.analyses import SELECT_MODES
 from vpr_analytics.report.build import build_sections, write_report
 from vpr_analytics.report.data import ReportData
 from vpr_analytics.runs.metrics import run_metrics
@@ -176,6 +177,8 @@ def test_the_pipeline_stores_what_the_commands_store(tmp_path: Path) -> None:
                 *[["oracle", "-d", "alpha", "--size", str(k), "--top", "1"] for k in ORACLE_SIZES],
                 ["switchhit", "-d", "alpha", "-t", ",".join(THESIS_COMBINATION)], ["switchfuse", "-d", "alpha"],
                 ["fuse", "-d", "alpha", "-t", every], ["vote", "-d", "alpha", "-t", every, "--scheme", "all"],
+                ["confidence", "-d", "alpha"],
+                *[["select", "-d", "alpha", "-t", ",".join(THESIS_COMBINATION), "--mode", m] for m in SELECT_MODES],
                 ["leaderboard", "-d", "alpha"]]
     for argv in commands:
         code, _, err = _vpr(by_hand, *argv)

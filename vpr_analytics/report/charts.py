@@ -281,3 +281,21 @@ def accuracy_intervals(frame: pl.DataFrame, title: str, note: str | None = None)
                                                ("accuracy", "quantitative", "Accuracy", ".4f")))
     height = max(18 * frame.height, 120)
     return alt.layer(rule, whiskers, dots).properties(title=titled(title, note), width=WIDTH, height=height)
+
+
+def reliability(frame: pl.DataFrame, title: str, note: str | None = None) -> Any:
+    """Reliability diagram: per bin of calibrated p (columns series, mean_p, accuracy, n_bin), the
+    observed accuracy against the mean p, marker area and label = the bin's count; the diagonal
+    is perfect calibration."""
+    data = compact(frame.select("series", "mean_p", "accuracy", "n_bin"))
+    tips = encode_tooltip(("series", "nominal", "Technique"), ("mean_p", "quantitative", "Mean p", ".3f"),
+                          ("accuracy", "quantitative", "Observed accuracy", ".3f"), ("n_bin", "quantitative", "Queries"))
+    axis_x = alt.X("mean_p:Q", title="Calibrated p (bin mean)", scale=alt.Scale(domain=[0, 1]))
+    axis_y = alt.Y("accuracy:Q", title="Observed accuracy", scale=alt.Scale(domain=[0, 1]))
+    diagonal = alt.Chart(alt.Data(values=[{"mean_p": 0, "accuracy": 0}, {"mean_p": 1, "accuracy": 1}])).mark_line(
+        strokeDash=[4, 4], color="#999").encode(x="mean_p:Q", y="accuracy:Q")
+    base = alt.Chart(data).encode(x=axis_x, y=axis_y, color=alt.Color("series:N", title="Technique"), tooltip=tips)
+    lines = base.mark_line(point=False, opacity=0.6)
+    dots = base.mark_circle(opacity=0.8).encode(size=alt.Size("n_bin:Q", title="Queries in bin"))
+    labels = base.mark_text(dy=-9, fontSize=9).encode(text="n_bin:Q")
+    return alt.layer(diagonal, lines, dots, labels).properties(title=titled(title, note), width=WIDTH, height=HEIGHT)
