@@ -25,7 +25,6 @@ from vpr_analytics.ingest.ground_truth import GroundTruth
 from vpr_analytics.lake import Lake
 from vpr_analytics.settings import ConfidenceSettings, SelectSettings
 
-
 # --- isotonic calibration: scikit-learn parity --------------------------------------------------
 
 @settings(max_examples=200, deadline=None)

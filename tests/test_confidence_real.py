@@ -40,3 +40,18 @@ def test_spedtest_selection_summary_is_consistent(real_lake):
     assert 1 <= row["cost"] <= 3
     assert row["best_member"] == "amosnet"
     assert np.isfinite(row["oracle_gain_share"])
+
+
+@pytest.mark.parametrize("dataset, techniques, mode, n_correct", [
+    ("spedtest", "calc,hog,netvlad", "argmax", 436),
+    ("spedtest", "netvlad,amosnet,cohog", "argmax", 501),
+    ("spedtest", "netvlad,amosnet,cohog", "cascade", 473),
+    ("corridor", "cohog,hybridnet,calc", "argmax", 93),
+])
+def test_readme_selection_rows(real_lake, dataset, techniques, mode, n_correct):
+    """The README's table of calibrated selection (nested estimator choice, isotonic)."""
+    members = techniques.split(",")
+    with Engine(real_lake.root) as eng:
+        cfg = SelectSettings(estimator="auto", mode=mode)
+        prob = probabilities(eng, dataset, members, cfg)
+        assert int(decide(prob, members, cfg)["correct"].sum()) == n_correct

@@ -29,13 +29,13 @@ from vpr_analytics.cli.main import main
 from vpr_analytics.engine import Engine
 from vpr_analytics.lake import Lake
 from vpr_analytics.pipeline import ORACLE_SIZES, THESIS_COMBINATION, run_analyses
-from vpr_analytics.settings.analyses import SELECT_MODES
 from vpr_analytics.report.build import build_sections, write_report
 from vpr_analytics.report.data import ReportData
 from vpr_analytics.runs.metrics import run_metrics
 from vpr_analytics.runs.pairs import run_bounds
 from vpr_analytics.runs.switching import run_switchhit
 from vpr_analytics.schema import all_schemas
+from vpr_analytics.settings.analyses import SELECT_MODES
 
 REPORT = Path(vpr_analytics.__file__).parent / "report"
 DATASETS = ("alpha", "beta")

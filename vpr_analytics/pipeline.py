@@ -31,11 +31,11 @@ from .errors import VprError
 from .ingest.core import IngestReport
 from .ingest.provenance import Provenance, lake_provenance, mismatch
 from .lake import Lake
+from .runs.confidence import run_confidence, run_select
 from .runs.fusion import run_fuse, run_switchfuse
 from .runs.leaderboard import run_leaderboard
 from .runs.metrics import run_metrics, run_sweep
 from .runs.pairs import run_complementarity, run_mcnemar, run_oracle
-from .runs.confidence import run_confidence, run_select
 from .runs.switching import run_switchhit
 from .runs.voting import run_vote
 from .settings import OracleSettings, SelectSettings

@@ -185,7 +185,7 @@ def summary(engine: Engine, prob: Probabilities, members: list[str], decisions: 
     n_best = int(prob.correct[prob.techniques.index(best)].sum())
     n_oracle = int(oracle_correct.sum())
     counts = [int(decisions["correct"].sum())] + [int(prob.correct[i].sum()) for i in rows] + [n_oracle]
-    costs = [float(decisions["techniques_run"].mean())] + [1.0] * len(members) + [float(len(members))]
+    costs = [float(np.mean(decisions["techniques_run"].to_numpy()))] + [1.0] * len(members) + [float(len(members))]
     share = [(c - n_best) / (n_oracle - n_best) if n_oracle != n_best else float("nan") for c in counts]
     frame = pl.DataFrame({"system": [me, *members, ORACLE], "n_correct": counts, "n_queries": [n] * len(counts),
                           "cost": costs, "oracle_gain_share": share, "best_member": [best] * len(counts)},
@@ -215,19 +215,19 @@ def ranking(engine: Engine, prob: Probabilities, lists: list[list[str]], decided
     me = system_name(mode)
     names = [f"{me}:{'+'.join(m)}" for m in lists]
     bests = [best_member(prob, m) for m in lists]
-    long = pl.concat([d.select(pl.lit(s).alias("system"), "query_id", "correct") for s, d in zip(names, decided)]
+    long = pl.concat([d.select(pl.lit(s).alias("system"), "query_id", "correct") for s, d in zip(names, decided, strict=True)]
                      + [member_frame(prob, sorted(set(bests)))])
     counts = discordant_counts(engine, long, pl.DataFrame({"first": names, "second": bests}))
     n_q = prob.query_ids.size
     rows = []
-    for members, d, best in zip(lists, decided, bests):
+    for members, d, best in zip(lists, decided, bests, strict=True):
         idx = np.asarray([prob.techniques.index(t) for t in members])
         n_best = int(prob.correct[prob.techniques.index(best)].sum())
         n_oracle = int(prob.correct[idx].any(axis=0).sum())
         n_c = int(d["correct"].sum())
         rows.append({"techniques": ",".join(members), "n_queries": n_q, "n_correct": n_c, "best_member": best,
                      "best_member_n_correct": n_best, "gain_queries": n_c - n_best, "oracle_n_correct": n_oracle,
-                     "cost": float(d["techniques_run"].mean()),
+                     "cost": float(np.mean(d["techniques_run"].to_numpy())),
                      "oracle_gain_share": (n_c - n_best) / (n_oracle - n_best) if n_oracle != n_best else float("nan")})
     table = pl.DataFrame(rows).with_columns(counts["n_first_only"], counts["n_second_only"],
                                              (pl.col("n_correct") / pl.col("n_queries")).alias("accuracy"))

@@ -15,6 +15,7 @@ from ..engine import Engine
 from ..errors import VprError
 from ..lake import Lake
 from ..results import Result, write_results
+from ..settings.base import Settings
 from .significance import discordant_counts, reference_counts, with_significance, with_wilson
 from .switchhit import SwitchHitConfig, check_techniques, decide, prepare, runs_frame
 
@@ -166,7 +167,7 @@ def switchhit_combinations(engine: Engine, dataset: str, techniques: list[str], 
     return ranking, decisions.join(combos, on="run").drop("run")
 
 
-def run_id(techniques: list[str], config: SwitchHitConfig, prefix: str | None = None) -> str:
+def run_id(techniques: list[str], config: Settings, prefix: str | None = None) -> str:
     """A stable id for a run's partition: the technique list (or `prefix`) and a config hash."""
     digest = hashlib.sha1(json.dumps(config.as_dict(), sort_keys=True).encode()).hexdigest()[:8]
     return f"{prefix or '+'.join(techniques)}-{digest}"

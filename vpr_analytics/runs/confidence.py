@@ -96,7 +96,7 @@ def run_select_combinations(engine: Engine, lake: Lake, dataset: str, techniques
     if save:
         run = run_id(techniques, settings, f"{system_name(settings.mode)}-all{size}")
         keys = {"dataset": dataset, "run": run}
-        rows = pl.concat([_decision_rows(dataset, run, settings.mode, "+".join(m), d) for m, d in zip(lists, decided)])
+        rows = pl.concat([_decision_rows(dataset, run, settings.mode, "+".join(m), d) for m, d in zip(lists, decided, strict=True)])
         write_results(lake, [("selection_decisions", rows, keys),
                              ("selection_runs", _meta(dataset, run, techniques, settings), keys)], wait=wait)
     return table

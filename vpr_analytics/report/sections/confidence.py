@@ -41,9 +41,8 @@ def auc_heatmap(data: ReportData, datasets: list[str]) -> list | None:
     return [charts.heatmap(frame, row="technique", col="estimator", value="auc_pr", row_title="Technique",
                            col_title="Estimator", value_title="AUC-PR",
                            title=f"AUC-PR of each confidence estimator predicting a correct match on {ds}",
-                           extra_tooltip=[("auroc", "quantitative", "AUROC", ".3f"),
-                                          ("ece", "quantitative", "ECE", ".3f"),
-                                          ("brier", "quantitative", "Brier", ".3f")],
+                           extra_tooltip=[("auroc", "quantitative", "AUROC"), ("ece", "quantitative", "ECE"),
+                                          ("brier", "quantitative", "Brier")],
                            note="labels: correct(q); scores: the raw estimator (docs/methods.md §12)")]
 
 
