@@ -159,19 +159,34 @@ def test_auroc_one_class_is_nan(tmp_path):
     assert (res.table["brier"] == 0).all()  # p = 1 everywhere, all correct
 
 
-def test_old_lake_without_mean_sd_names_reingest(tmp_path):
-    import pyarrow.parquet as pq
+def test_old_lake_without_mean_sd_names_reingest(tmp_path, monkeypatch):
+    """A lake ingested before score_stats kept the mean and sd (simulated by an ingest that
+    writes neither column): zscore is refused naming re-ingest, the other estimators work."""
+    import vpr_analytics.ingest.top_k as top_k
 
+    plain = top_k._stats
+
+    def old_stats(*args, **kwargs):
+        stats = plain(*args, **kwargs)
+        del stats["mean_similarity"], stats["sd_similarity"]
+        return stats
+
+    monkeypatch.setattr(top_k, "_stats", old_stats)
     lake, _ = _lake(tmp_path)
-    for f in (lake.root).rglob("*.parquet"):
-        if "score_stats" in str(f):
-            t = pq.read_table(f)
-            pq.write_table(t.drop_columns(["mean_similarity", "sd_similarity"]), f)
-    with Engine(lake.root, verify=False) as eng:
-        with pytest.raises(VprError, match="re-ingest"):
-            confidence_table(eng, "toy", ["a", "b"], ConfidenceSettings(estimator="zscore"))
+    monkeypatch.undo()
+    runner = CliRunner()
+    for args in (["confidence", "-d", "toy"], ["select", "-d", "toy", "-t", "a,b", "--estimator", "auto"],
+                 ["switchhit", "-d", "toy", "-t", "a,b", "--evidence", "zscore"],
+                 ["evidence", "-d", "toy", "-t", "a", "--evidence", "zscore", "--calibration", "raw"]):
+        res = runner.invoke(cli, ["--lake", str(lake.root), *args])
+        assert res.exit_code != 0 and "re-ingest" in str(res.exception), args
+    with Engine(lake.root) as eng:
         res = confidence_table(eng, "toy", ["a", "b"], ConfidenceSettings(estimator="margin"))  # needs no mu, sd
-        assert res.table.height == 2
+    assert res.table.height == 2
+    # re-ingest fills them
+    lake2, _ = _lake(tmp_path / "again")
+    with Engine(lake2.root) as eng:
+        assert confidence_table(eng, "toy", ["a", "b"], ConfidenceSettings(estimator="zscore")).table.height == 2
 
 
 # --- calibrated selection ----------------------------------------------------------------------
@@ -306,3 +321,25 @@ def test_switchhit_isotonic_swaps_the_posterior(tmp_path):
             prepare(eng, "toy", ["a", "b", "c"], SwitchHitSettings(calibration="isotonic", ranking=ranking))
     # the same cross-validated isotonic p as calibrated selection's
     assert np.array_equal(iso.posterior, prob.outer["margin"])
+
+
+def test_report_confidence_section(tmp_path):
+    lake, _ = _lake(tmp_path, q=40)
+    run = CliRunner()
+    for args in (["metrics", "-d", "toy"], ["confidence", "-d", "toy"], ["switchhit", "-d", "toy", "-t", "b,a,c"],
+                 ["select", "-d", "toy", "-t", "b,a,c"], ["select", "-d", "toy", "-t", "b,a,c", "--mode", "cascade"]):
+        res = run.invoke(cli, ["--lake", str(lake.root), *args])
+        assert res.exit_code == 0, (args, res.output)
+    out = tmp_path / "report.html"
+    res = run.invoke(cli, ["--lake", str(lake.root), "report", "-d", "toy", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    html = out.read_text()
+    for name in ("confidence-auc", "confidence-reliability", "selection-vs-switchhit"):
+        assert name in html, name
+    from vpr_analytics.report.data import ReportData
+    from vpr_analytics.report.sections.confidence import against_switchhit
+
+    with Engine(lake.root) as eng:
+        ((_, table, _),) = against_switchhit(ReportData(eng, lake, ["toy"]), ["toy"])
+    assert table["system"].to_list() == ["select_cascade (margin, isotonic)", "switchhit (docs/methods.md §4 defaults)",
+                                         "select_argmax (margin, isotonic)"]

@@ -24,7 +24,7 @@ import polars as pl
 from ..engine import Engine
 from ..errors import VprError
 from ..settings.analyses import EvidenceSettings
-from .evidence import add_evidence_steps
+from .evidence import add_evidence_steps, require_score_moments
 
 VALUE_COLUMNS = ["technique", "query_id", "top1_ref_id", "correct", "value"]
 CALIBRATED_COLUMNS = ["technique", "model", "query_id", "top1_ref_id", "correct", "value", "p", "prior_match",
@@ -119,18 +119,8 @@ def isotonic_predict(model: Isotonic, x: np.ndarray) -> np.ndarray:
 def estimator_values(engine: Engine, dataset: str, techniques: list[str], estimator: str) -> pl.DataFrame:
     """VALUE_COLUMNS of every technique and query (sql/evidence/values); refuses a zscore from a
     lake whose score_stats predate the mean and sd columns."""
-    values = engine.sql("evidence/values", dataset=dataset, techniques=list(techniques), evidence=estimator)
-    check_values(values, dataset, estimator)
-    return values
-
-
-def check_values(values: pl.DataFrame, dataset: str, estimator: str) -> None:
-    missing = values.filter(pl.col("value").is_null())
-    if missing.height:
-        tech = missing["technique"][0]
-        raise VprError(f"dataset {dataset!r}, technique {tech!r}: score_stats has no mean_similarity/sd_similarity "
-                       f"(ingested before the {estimator} estimator existed); re-ingest it (vpr pipeline --reingest, "
-                       f"or vpr ingest again) to compute them")
+    require_score_moments(engine, dataset, techniques, estimator)
+    return engine.sql("evidence/values", dataset=dataset, techniques=list(techniques), evidence=estimator)
 
 
 def calibrated(engine: Engine, dataset: str, techniques: list[str], evidence: EvidenceSettings,
@@ -139,12 +129,11 @@ def calibrated(engine: Engine, dataset: str, techniques: list[str], evidence: Ev
     training queries (`evidence.calibration`: isotonic, or the binned posterior of minmax/raw)."""
     evidence.validate()
     if evidence.calibration != "isotonic":
+        require_score_moments(engine, dataset, techniques, evidence.evidence)
         with engine.pipeline("calibration_bins") as p:
             _, query_step = add_evidence_steps(p, dataset, techniques, evidence, training, test)
             p.step("evidence_priors", "evidence/calibration")
             queries, priors = p.fetch(query_step, "evidence_priors")
-        if queries["value"].null_count():
-            check_values(queries, dataset, evidence.evidence)
         return (queries.join(priors.select("technique", "model", "prior_match"), on=["technique", "model"])
                 .rename({"posterior": "p"}).select(CALIBRATED_COLUMNS).sort("technique", "model", "query_id"))
     values = estimator_values(engine, dataset, techniques, evidence.evidence)

@@ -91,6 +91,20 @@ def evidence_queries(engine: Engine, dataset: str, techniques: list[str]) -> np.
     return dataset_query_ids(engine, dataset, techniques)
 
 
+def require_score_moments(engine: Engine, dataset: str, techniques: list[str], evidence: str) -> None:
+    """Refuse the `zscore` estimator on techniques whose score_stats predate mean_similarity and
+    sd_similarity (read as NULL), naming the remedy: re-ingest."""
+    if evidence != "zscore":
+        return
+    old = engine.query("SELECT technique FROM score_stats WHERE dataset = $d AND list_contains($t, technique) "
+                       "AND (mean_similarity IS NULL OR sd_similarity IS NULL) ORDER BY technique LIMIT 1",
+                       {"d": dataset, "t": list(techniques)})
+    if old.height:
+        raise VprError(f"dataset {dataset!r}, technique {old['technique'][0]!r}: score_stats has no "
+                       f"mean_similarity/sd_similarity (ingested before the zscore estimator existed); re-ingest "
+                       f"it (vpr pipeline --reingest, or vpr ingest again) to compute them")
+
+
 def cross_validation_split(folds: pl.DataFrame) -> tuple[pl.DataFrame, pl.DataFrame]:
     """(training, test) membership frames (model, query_id) from a (query_id, fold) frame:
     model f is trained on every query outside fold f and decides the queries of fold f."""
@@ -134,6 +148,7 @@ def fit_evidence(engine: Engine, dataset: str, techniques: list[str], config: Ev
     (default: one model trained on, and deciding, the whole dataset)."""
     config.validate()
     ids = evidence_queries(engine, dataset, techniques)
+    require_score_moments(engine, dataset, techniques, config.evidence)
     if training is None or test is None:
         training, test = whole_split(ids)
     with engine.pipeline("evidence") as p:

@@ -30,7 +30,7 @@ from ..settings.analyses import REFERENCES as REFERENCES
 from ..settings.analyses import SwitchHitSettings
 from ..sqlpipeline import Pipeline
 from .calibration import calibrated, estimator_values
-from .evidence import add_evidence_steps, cross_validation_split, evidence_queries, safe_ratio
+from .evidence import add_evidence_steps, cross_validation_split, evidence_queries, require_score_moments, safe_ratio
 from .folds import fold_frame
 
 SwitchHitConfig = SwitchHitSettings  # every docs/methods.md §3-4 setting, declared in vpr_analytics/settings/
@@ -72,6 +72,7 @@ def prepare(engine: Engine, dataset: str, techniques: list[str], config: SwitchH
     config.validate()
     techniques = check_techniques(techniques)
     ids = evidence_queries(engine, dataset, techniques)
+    require_score_moments(engine, dataset, techniques, config.evidence)
     folds = fold_frame(ids, int(config.folds), config.fold_order, int(config.seed))
     training, test = cross_validation_split(folds)
     if config.calibration == "isotonic":  # the posterior from the isotonic calibrator instead of bins
