@@ -19,7 +19,6 @@ from vpr_analytics.analytics.confidence import confidence_table
 from vpr_analytics.analytics.selection import choose, decide, probabilities, summary
 from vpr_analytics.cli.main import cli
 from vpr_analytics.engine import Engine
-from vpr_analytics.errors import VprError
 from vpr_analytics.ingest.core import TechniqueMatrix, ingest
 from vpr_analytics.ingest.ground_truth import GroundTruth
 from vpr_analytics.lake import Lake

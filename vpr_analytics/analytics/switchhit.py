@@ -30,7 +30,13 @@ from ..settings.analyses import REFERENCES as REFERENCES
 from ..settings.analyses import SwitchHitSettings
 from ..sqlpipeline import Pipeline
 from .calibration import calibrated, estimator_values
-from .evidence import add_evidence_steps, cross_validation_split, evidence_queries, require_score_moments, safe_ratio
+from .evidence import (
+    add_evidence_steps,
+    cross_validation_split,
+    evidence_queries,
+    require_score_moments,
+    safe_ratio,
+)
 from .folds import fold_frame
 
 SwitchHitConfig = SwitchHitSettings  # every docs/methods.md §3-4 setting, declared in vpr_analytics/settings/
