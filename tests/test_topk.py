@@ -110,6 +110,10 @@ def test_score_stats_and_scores_match_numpy(tmp_path_factory, case, full):
     for q, row in enumerate(rows):
         want = ref.stats(m[q], top_k)
         assert {c: row[c] for c in want} == want
+        # mean and population sd of the FULL vector, whatever is stored (the zscore estimator)
+        full_row = m[q].astype(np.float64)
+        assert row["mean_similarity"] == pytest.approx(full_row.mean(), rel=1e-12, abs=1e-9)
+        assert row["sd_similarity"] == pytest.approx(full_row.std(), rel=1e-9, abs=1e-9)
     assert n_rows == m.shape[0] * (m.shape[1] if full else min(k, m.shape[1]))
     got = stored(root)
     assert got == {q: (list(range(m.shape[1])) if full else ref.top_k_refs(m[q], k)) for q in range(m.shape[0])}

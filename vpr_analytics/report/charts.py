@@ -293,7 +293,7 @@ def reliability(frame: pl.DataFrame, title: str, note: str | None = None) -> Any
     axis_x = alt.X("mean_p:Q", title="Calibrated p (bin mean)", scale=alt.Scale(domain=[0, 1]))
     axis_y = alt.Y("accuracy:Q", title="Observed accuracy", scale=alt.Scale(domain=[0, 1]))
     diagonal = alt.Chart(alt.Data(values=[{"mean_p": 0, "accuracy": 0}, {"mean_p": 1, "accuracy": 1}])).mark_line(
-        strokeDash=[4, 4], color="#999").encode(x="mean_p:Q", y="accuracy:Q")
+        strokeDash=[4, 4], color="#999").encode(x=axis_x, y=axis_y)
     base = alt.Chart(data).encode(x=axis_x, y=axis_y, color=alt.Color("series:N", title="Technique"), tooltip=tips)
     lines = base.mark_line(point=False, opacity=0.6)
     dots = base.mark_circle(opacity=0.8).encode(size=alt.Size("n_bin:Q", title="Queries in bin"))
