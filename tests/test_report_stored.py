@@ -35,6 +35,7 @@ from vpr_analytics.runs.metrics import run_metrics
 from vpr_analytics.runs.pairs import run_bounds
 from vpr_analytics.runs.switching import run_switchhit
 from vpr_analytics.schema import all_schemas
+from vpr_analytics.settings.analyses import SELECT_MODES
 
 REPORT = Path(vpr_analytics.__file__).parent / "report"
 DATASETS = ("alpha", "beta")
@@ -77,8 +78,8 @@ def test_the_report_calls_no_analysis(analysed: Path, tmp_path: Path, monkeypatc
     monkeypatch.setattr(Engine, "register", no_view)
     with Engine(analysed) as engine:
         result = write_report(engine, Lake(analysed), list(DATASETS), tmp_path / "r.html")
-    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "switchfuse",
-                               "voting"]
+    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "confidence",
+                               "switchfuse", "voting"]
     assert result.notes == []
     text = (tmp_path / "r.html").read_text()
     assert "Bounds of C_BA over alpha, beta" in text and "McNemar Z between voting schemes" in text
@@ -176,6 +177,8 @@ def test_the_pipeline_stores_what_the_commands_store(tmp_path: Path) -> None:
                 *[["oracle", "-d", "alpha", "--size", str(k), "--top", "1"] for k in ORACLE_SIZES],
                 ["switchhit", "-d", "alpha", "-t", ",".join(THESIS_COMBINATION)], ["switchfuse", "-d", "alpha"],
                 ["fuse", "-d", "alpha", "-t", every], ["vote", "-d", "alpha", "-t", every, "--scheme", "all"],
+                ["confidence", "-d", "alpha"],
+                *[["select", "-d", "alpha", "-t", ",".join(THESIS_COMBINATION), "--mode", m] for m in SELECT_MODES],
                 ["leaderboard", "-d", "alpha"]]
     for argv in commands:
         code, _, err = _vpr(by_hand, *argv)
