@@ -64,6 +64,8 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
                              "posterior is <= theta."),
     "vote": LazyCommand((_M + "voting",), "Elect a reference per query by voting among techniques; print accuracy, "
                         "AUC-PR, EP per scheme."),
+    "seqmatch": LazyCommand((_M + "sequence",), "Store sequence techniques <T>_seq<L>: each score averaged along "
+                            "the diagonal over L frames (docs/methods.md §13)."),
     "report": LazyCommand((_M + "report",), "Write one self-contained HTML report (opens offline) of what the lake "
                           "holds for the datasets."),
     "chart": LazyCommand((_M + "report",), "Export one chart of the report: vpr chart NAME --dataset D --out "

@@ -17,7 +17,7 @@ import pyarrow as pa
 from ..engine import Engine
 from ..errors import VprError
 from ..faults import checkpoint
-from ..lake import Lake, tables_with_dataset
+from ..lake import Lake, Transaction, tables_with_dataset
 from ..progress import Progress
 from ..schema import schema
 from ..slug import slugify
@@ -273,30 +273,13 @@ def ingest(
             tx.replace("positions", dataset=dataset)
             tx.write("positions", positions, origin=source)
         tx.write("ground_truth", gt.to_arrow(dataset), origin=gt.source)
-        tx.write("techniques", pa.Table.from_pylist([_technique_row(dataset, m, name, top_k)
-                                                     for m, name in zip(techniques, names, strict=True)]),
-                 origin=source)
+        tx.write("techniques", technique_row_table(dataset, techniques, names, top_k), origin=source)
         for m, sim in zip(techniques, matrices, strict=True):
-            part = {"dataset": dataset, "technique": m.technique}
-            with Progress(sim.shape[0], f"{dataset}/{m.technique}: writing scores", unit="queries",
-                          enabled=progress) as bar:
-                if top_k is None:
-                    tx.write_batches("scores", counted(scores_batches(sim), bar, sim.shape[1]), origin=m.source,
-                                     partition=part)
-                    tx.write("score_stats", score_stats_table(sim), origin=m.source, partition=part)
-                else:
-                    kept, stats = top_k_tables(sim, top_k)
-                    tx.write("scores", kept, origin=m.source, partition=part)
-                    tx.write("score_stats", stats, origin=m.source, partition=part)
-                    bar.update(sim.shape[0])
+            write_scores(tx, dataset, m, sim, top_k=top_k, progress=progress)
         checkpoint("ingest.outcomes")
-        # outcomes from the matrices in memory, block by block: the same definitions as
-        # sql/outcomes/outcomes.sql (which `vpr lake check --outcomes` runs over the stored
-        # scores to verify them), without a second pass over Q x R rows in a query engine
         with Progress(len(techniques), f"{dataset}: outcomes", unit="techniques", enabled=progress) as bar:
             for m, sim in zip(techniques, matrices, strict=True):
-                tx.write("outcomes", outcomes_table(sim, gt.query_ids, gt.ref_ids), origin=m.source,
-                         partition={"dataset": dataset, "technique": m.technique})
+                write_outcomes(tx, dataset, m, sim, gt)
                 bar.update()
         if top_k is not None:
             if top_k < gt.n_refs:
@@ -304,6 +287,38 @@ def ingest(
                              f"outcomes come from the full matrices")
         rows = dict(tx.rows)
     return IngestReport(dataset, gt.n_queries, gt.n_refs, ids, rows, notes)
+
+
+def write_scores(tx: Transaction, dataset: str, m: TechniqueMatrix, sim: np.ndarray, *, top_k: int | None = None,
+                 progress: bool = True) -> None:
+    """Stage `scores` (full, or each query's `top_k` best) and `score_stats` of one technique's checked matrix."""
+    part = {"dataset": dataset, "technique": m.technique}
+    with Progress(sim.shape[0], f"{dataset}/{m.technique}: writing scores", unit="queries",
+                  enabled=progress) as bar:
+        if top_k is None:
+            tx.write_batches("scores", counted(scores_batches(sim), bar, sim.shape[1]), origin=m.source,
+                             partition=part)
+            tx.write("score_stats", score_stats_table(sim), origin=m.source, partition=part)
+        else:
+            kept, stats = top_k_tables(sim, top_k)
+            tx.write("scores", kept, origin=m.source, partition=part)
+            tx.write("score_stats", stats, origin=m.source, partition=part)
+            bar.update(sim.shape[0])
+
+
+def write_outcomes(tx: Transaction, dataset: str, m: TechniqueMatrix, sim: np.ndarray, gt: GroundTruth) -> None:
+    """Stage `outcomes` of one technique from its full matrix in memory, block by block: the same
+    definitions as sql/outcomes/outcomes.sql (which `vpr lake check --outcomes` runs over the
+    stored scores to verify them), without a second pass over Q x R rows in a query engine."""
+    tx.write("outcomes", outcomes_table(sim, gt.query_ids, gt.ref_ids), origin=m.source,
+             partition={"dataset": dataset, "technique": m.technique})
+
+
+def technique_row_table(dataset: str, techniques: list[TechniqueMatrix], names: list[str],
+                        top_k: int | None = None) -> pa.Table:
+    """The `techniques` rows of `techniques` (ids set), stored with their given `names`."""
+    return pa.Table.from_pylist([_technique_row(dataset, m, name, top_k)
+                                 for m, name in zip(techniques, names, strict=True)])
 
 
 def merged_protocol(lake: Lake, dataset: str, new: Protocol) -> Protocol:

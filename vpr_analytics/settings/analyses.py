@@ -5,14 +5,16 @@ has one declaration however many analyses use it: `FoldSettings` (k-fold
 cross-validation: SwitchHit, SwitchFuse, MPF, voting's weighted and adaptive schemes,
 the evidence table), `EvidenceSettings` (docs/methods.md §3), `SwitchHitSettings`
 (§4, holds both), `SwitchFuseSettings` (§5: SwitchHit's settings, MPF's and the units),
-`VoteSettings` (§6), `MetricsSettings` (§1), `OracleSettings` (§2).
+`VoteSettings` (§6), `MetricsSettings` (§1), `OracleSettings` (§2), `SeqMatchSettings` (§13).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..errors import VprError
 from .base import Settings, like, setting
 
 FOLD_ORDERS = ("contiguous", "interleaved", "random")
@@ -118,3 +120,66 @@ class OracleSettings(Settings):
     top: int = setting(5, "How many best subsets to list.", short="-n", low=1)
     method: str = setting("auto", f"auto: exhaustive when C(n, K) <= {MAX_EXHAUSTIVE}, else greedy.",
                           choices=ORACLE_METHODS)
+
+
+NORMALISATIONS = ("minmax", "zscore", "none")
+MAX_SEQUENCE_LENGTH = 1001  # a window longer than any traversal this toolkit has met
+
+
+def parse_list(flag: str, text: str, kind: type, what: str) -> tuple:
+    """The comma-separated values of `text` as `kind` (int or float), each given once; a VprError
+    `--flag: ...` for an empty list, an empty item, a non-number or a repeated value."""
+    if not isinstance(text, str):
+        raise VprError(f"{flag}: expected {what} separated by commas, got {text!r}")
+    items = [p.strip() for p in text.split(",")]
+    if not text.strip() or any(not p for p in items):
+        raise VprError(f"{flag}: expected {what} separated by commas, got {text!r}")
+    values = []
+    for item in items:
+        try:
+            value = kind(item)
+        except ValueError:
+            raise VprError(f"{flag}: {item!r} is not {'a whole number' if kind is int else 'a number'}") from None
+        if kind is float and not math.isfinite(value):
+            raise VprError(f"{flag}: {item!r} is not a finite number")
+        if value in values:
+            raise VprError(f"{flag}: {item} is given more than once")
+        values.append(value)
+    return tuple(values)
+
+
+@dataclass(frozen=True)
+class SeqMatchSettings(Settings):
+    """Sequence matching (docs/methods.md §13): window lengths, velocities and the per-query normalisation."""
+
+    length: str = setting("5", "Odd sequence length(s) L, comma-separated (e.g. 1,5,11,21): one technique "
+                               "<T>_seq<L> per length.", metavar="L[,L...]")
+    velocities: str = setting("1.0", "Velocities v > 0 (refs per query frame), comma-separated; the score is "
+                                     "the best over them.", metavar="V[,V...]")
+    normalise: str = setting("minmax", "Per-query normalisation before averaging: minmax, zscore or none.",
+                             choices=NORMALISATIONS)
+
+    def validate(self) -> None:
+        super().validate()
+        self.lengths()
+        self.velocity_values()
+
+    def lengths(self) -> tuple[int, ...]:
+        """The window lengths asked for, in the order given (each odd, >= 1)."""
+        values = parse_list("--length", self.length, int, "odd whole numbers")
+        for n in values:
+            if n < 1:
+                raise VprError(f"--length: {n} is less than 1 (the window length in frames)")
+            if n % 2 == 0:
+                raise VprError(f"--length: {n} is even; a window centred on the query has an odd length")
+            if n > MAX_SEQUENCE_LENGTH:
+                raise VprError(f"--length: {n} is more than {MAX_SEQUENCE_LENGTH} frames")
+        return values
+
+    def velocity_values(self) -> tuple[float, ...]:
+        """The velocities asked for, in the order given (each > 0)."""
+        values = parse_list("--velocities", self.velocities, float, "numbers")
+        for v in values:
+            if v <= 0:
+                raise VprError(f"--velocities: {v:g} is not > 0 (refs advanced per query frame)")
+        return values

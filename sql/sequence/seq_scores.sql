@@ -1,0 +1,34 @@
+-- name: sequence/seq_scores
+-- description: Sequence matching (docs/methods.md §13) for the queries [$q_lo, $q_hi):
+-- description: seq_S[q, r] = max over velocities v of the mean over k in [-h, h], valid, of
+-- description: N[q + k, r + o], o = floor(v k + 0.5). The window along each diagonal is a join of
+-- description: the normalised rows with the offsets: row (q', r') of N is term k of cell
+-- description: (q' - k, r' - o); only cells with 0 <= q < Q (the range asked) and 0 <= r < R are kept,
+-- description: and a term exists only where (q + k, r + o) is a stored cell, so the mean runs over
+-- description: the valid terms. Grouped by (q, r, v) for the mean, then by (q, r) for the max.
+-- description: The k = 0 term is always valid, so no cell is empty.
+-- param: q_lo    the first query id computed (inclusive)
+-- param: q_hi    the last query id computed (exclusive)
+-- param: n_refs  R, the dataset's number of references
+-- input: seq_normalised (query_id, ref_id, normalised)  sequence/normalised over [q_lo - h, q_hi + h)
+-- input: seq_offsets (velocity, k, dr)  one row per velocity v and offset k: dr = floor(v k + 0.5)
+WITH ss_terms AS (
+    SELECT n.query_id - o.k AS query_id,
+           n.ref_id - o.dr AS ref_id,
+           o.velocity,
+           n.normalised
+    FROM seq_normalised AS n
+    CROSS JOIN seq_offsets AS o
+    WHERE n.query_id - o.k >= $q_lo AND n.query_id - o.k < $q_hi
+      AND n.ref_id - o.dr >= 0 AND n.ref_id - o.dr < $n_refs
+),
+ss_means AS (
+    SELECT query_id, ref_id, velocity, avg(normalised) AS mean_n
+    FROM ss_terms
+    GROUP BY query_id, ref_id, velocity
+)
+SELECT CAST(query_id AS INTEGER) AS query_id,
+       CAST(ref_id AS INTEGER) AS ref_id,
+       max(mean_n) AS similarity
+FROM ss_means
+GROUP BY query_id, ref_id

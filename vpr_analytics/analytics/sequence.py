@@ -1,0 +1,124 @@
+"""Sequence matching (docs/methods.md §13): a technique's score matrix, averaged along diagonals.
+
+`seq_matrix` computes seq_S of one technique in SQL (sql/sequence/normalised.sql, then
+sql/sequence/seq_scores.sql, as one pipeline per block of queries): the velocities and offsets
+are a small table (`offsets_frame`), the stored rows are joined with it and grouped by (q, r),
+and DuckDB aggregates; Python only receives each block's Q_block x R result and places it in
+a float32 matrix. Memory stays bounded: a block of queries asks DuckDB for about
+`block_cells` x (L x |V|) joined rows, whatever the dataset's size.
+
+`check_sequence_source` refuses what the formula cannot mean: a dataset whose queries and
+references are not known to be in traversal order (GT neither frame-aligned nor built from
+positions), and a technique stored top-K (K < R).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import polars as pl
+
+from ..engine import Engine
+from ..errors import VprError
+
+BLOCK_CELLS = 1 << 20
+"""Output cells per SQL query (1M: with L = 11 and 3 velocities, ~35M joined rows per query)."""
+
+SUFFIX = "_seq"
+
+
+def sequence_name(technique: str, length: int) -> str:
+    """The id of the sequence technique of `technique` with window `length`: `<technique>_seq<L>`."""
+    return f"{technique}{SUFFIX}{length}"
+
+
+def offset(velocity: float, k: int) -> int:
+    """o = floor(v k + 0.5): the reference offset of term k at velocity v (docs/methods.md §13)."""
+    return math.floor(velocity * k + 0.5)
+
+
+def offsets_frame(length: int, velocities: Sequence[float]) -> pl.DataFrame:
+    """The small table of the SQL join: one row (velocity, k, dr) per velocity and k in [-h, h]."""
+    h = (length - 1) // 2
+    rows = [(float(v), k, offset(v, k)) for v in velocities for k in range(-h, h + 1)]
+    return pl.DataFrame(rows, schema={"velocity": pl.Float64, "k": pl.Int32, "dr": pl.Int32}, orient="row")
+
+
+@dataclass(frozen=True)
+class SequenceSource:
+    """A dataset and technique sequence matching may read: its size and how it is stored."""
+
+    dataset: str
+    technique: str
+    n_queries: int
+    n_refs: int
+    soft_masked: bool | None
+
+
+def check_sequence_dataset(engine: Engine, dataset: str) -> tuple[int, int]:
+    """(Q, R) of `dataset`; a VprError when its GT does not say the frames are in traversal order."""
+    rows = engine.query("SELECT n_queries, n_refs, frame_aligned, gt_radius, gt_tolerance FROM datasets "
+                        "WHERE dataset = $d", {"d": dataset}).to_dicts()
+    if not rows:
+        raise VprError(f"dataset {dataset} is not in the lake (see `vpr datasets`)")
+    row = rows[0]
+    if not (row["frame_aligned"] or row["gt_radius"] is not None):
+        raise VprError(f"dataset {dataset}: sequence matching needs queries and references in traversal order, "
+                       "and its GT is neither frame-aligned nor built from positions (ingest it with "
+                       "--gt-tolerance N, --frame-aligned, or query and ref positions)")
+    return int(row["n_queries"]), int(row["n_refs"])
+
+
+def check_sequence_source(engine: Engine, dataset: str, technique: str) -> SequenceSource:
+    """The technique as sequence matching reads it; refused when the lake lacks it or stores it top-K."""
+    n_queries, n_refs = check_sequence_dataset(engine, dataset)
+    rows = engine.query("SELECT top_k, soft_masked FROM techniques WHERE dataset = $d AND technique = $t",
+                        {"d": dataset, "t": technique}).to_dicts()
+    if not rows:
+        raise VprError(f"technique {technique} is not in dataset {dataset} (see `vpr datasets`)")
+    top_k = rows[0]["top_k"]
+    if top_k is not None and top_k < n_refs:
+        raise VprError(f"technique {technique} of dataset {dataset} is stored top-K (K = {top_k} of {n_refs} "
+                       "references): sequence matching needs the full matrix; ingest it without --top-k")
+    return SequenceSource(dataset, technique, n_queries, n_refs, rows[0]["soft_masked"])
+
+
+def query_blocks(n_queries: int, n_refs: int, block_cells: int = BLOCK_CELLS) -> list[tuple[int, int]]:
+    """[q_lo, q_hi) ranges covering the queries, about `block_cells` output cells each."""
+    step = max(1, block_cells // max(n_refs, 1))
+    return [(lo, min(lo + step, n_queries)) for lo in range(0, n_queries, step)]
+
+
+def seq_block(engine: Engine, source: SequenceSource, offsets: pl.DataFrame, length: int, normalise: str,
+              q_lo: int, q_hi: int) -> pl.DataFrame:
+    """seq_S for the queries [q_lo, q_hi): rows (query_id, ref_id, similarity), one per cell."""
+    h = (length - 1) // 2
+    with engine.pipeline("seqmatch") as p:
+        p.frame("seq_offsets", offsets)
+        p.step("seq_normalised", "sequence/normalised", dataset=source.dataset, technique=source.technique,
+               normalise=normalise, q_lo=max(0, q_lo - h), q_hi=min(source.n_queries, q_hi + h))
+        p.step("seq_scores", "sequence/seq_scores", q_lo=q_lo, q_hi=q_hi, n_refs=source.n_refs)
+        return p.fetch_one("seq_scores")
+
+
+def seq_matrix(engine: Engine, source: SequenceSource, length: int, velocities: Sequence[float],
+               normalise: str, *, block_cells: int = BLOCK_CELLS) -> np.ndarray:
+    """seq_S of docs/methods.md §13 as a Q x R float32 matrix, computed in SQL block by block."""
+    if length < 1 or length % 2 == 0:
+        raise VprError(f"--length: {length} is not an odd number >= 1")
+    offsets = offsets_frame(length, velocities)
+    out = np.empty((source.n_queries, source.n_refs), dtype=np.float32)
+    for q_lo, q_hi in query_blocks(source.n_queries, source.n_refs, block_cells):
+        block = seq_block(engine, source, offsets, length, normalise, q_lo, q_hi)
+        expected = (q_hi - q_lo) * source.n_refs
+        if block.height != expected:
+            raise VprError(f"technique {source.technique} of dataset {source.dataset}: scores hold "
+                           f"{block.height} of the {expected} cells of queries {q_lo}..{q_hi - 1}; "
+                           "sequence matching needs the full matrix (`vpr lake check`)")
+        q = block["query_id"].to_numpy()
+        r = block["ref_id"].to_numpy()
+        out[q, r] = block["similarity"].to_numpy().astype(np.float32)
+    return out
