@@ -357,3 +357,44 @@ def irv(b: Ballots) -> np.ndarray:
         loser = lex_argmax(remaining, -votes, -borda, -summed, slots.astype(np.float64))
         remaining[rows[open_], loser[open_]] = False
     return winner
+
+
+# ---------------------------------------------------------------- sequence matching (SPEC 13)
+
+
+def seq_normalised(s: np.ndarray, how: str) -> np.ndarray:
+    """Per-query minmax, zscore (population sd) or none, in float64; a constant row becomes 0."""
+    s = s.astype(np.float64)
+    if how == "none":
+        return s
+    lo, hi = s.min(axis=1, keepdims=True), s.max(axis=1, keepdims=True)
+    const = hi == lo
+    if how == "minmax":
+        n = (s - lo) / np.where(const, 1.0, hi - lo)
+    else:
+        n = (s - s.mean(axis=1, keepdims=True)) / np.where(const, 1.0, s.std(axis=1, keepdims=True))
+    return np.where(const, 0.0, n)
+
+
+def seq_scores_shifted(s: np.ndarray, length: int, velocities: list[float] | tuple[float, ...],
+                       how: str = "minmax") -> np.ndarray:
+    """seq_S by shifted-array sums: per velocity, add N shifted by (k, o) into a sum and a count
+    of valid terms (Q x R float64 each), then take the max of sum / count over velocities."""
+    n = seq_normalised(s, how)
+    q_n, r_n = n.shape
+    h = (length - 1) // 2
+    best = np.full((q_n, r_n), -np.inf)
+    for v in velocities:
+        total = np.zeros((q_n, r_n))
+        count = np.zeros((q_n, r_n))
+        for k in range(-h, h + 1):
+            o = math.floor(v * k + 0.5)
+            q0, q1 = max(0, -k), min(q_n, q_n - k)  # cells q with 0 <= q + k < Q
+            r0, r1 = max(0, -o), min(r_n, r_n - o)
+            if q0 >= q1 or r0 >= r1:
+                continue
+            total[q0:q1, r0:r1] += n[q0 + k:q1 + k, r0 + o:r1 + o]
+            count[q0:q1, r0:r1] += 1
+        with np.errstate(invalid="ignore", divide="ignore"):
+            best = np.maximum(best, np.where(count > 0, total / np.maximum(count, 1), -np.inf))
+    return best

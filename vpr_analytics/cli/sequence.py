@@ -27,9 +27,10 @@ def seqmatch_command(ctx: Context, dataset: str, techniques: tuple[str, ...], se
                      sweep: bool, replace: bool, fmt: str) -> None:
     """Store sequence techniques <T>_seq<L>: each score averaged along the diagonal over L frames (docs/methods.md §13)."""
     ds = require_dataset(ctx, dataset)
-    if not [p for t in techniques for p in str(t).split(",") if p.strip()]:
+    given = [p.strip() for t in techniques for p in str(t).split(",") if p.strip()]
+    if not given:
         raise click.UsageError("Missing option '--techniques' / '-t'.")
-    chosen = require_techniques(ctx, ds, techniques)
+    chosen = [t for name in given for t in require_techniques(ctx, ds, [name])]  # one id per name, in order
     if sweep:
         table = run_sweep(ctx.engine, ctx.lake, ds, chosen, settings)
         emit(table, fmt, title=f"sequence matching sweep of {ds} (velocities {settings.velocities}, "
