@@ -47,6 +47,10 @@ ANALYSES: list[tuple[str, list[str]]] = [
     ("switchfuse compare", ["switchfuse", "-d", "{b}", "--compare"]),
     ("metrics sweep", ["metrics", "-d", "{a}", "--sweep", "tolerance=0,1,2"]),
     ("leaderboard", ["leaderboard", "-d", "{a}"]),
+    # stored (a rerun replaces each by the same matrix: the results stay), then a sweep (stores nothing)
+    ("seqmatch", ["seqmatch", "-d", "{a}", "-t", "hog,netvlad", "--length", "3,5", "--velocities", "0.8,1,1.25",
+                  "--normalise", "zscore", "--replace"]),
+    ("seqmatch sweep", ["seqmatch", "-d", "{b}", "-t", "calc", "--length", "1,5,9", "--sweep"]),
 ]
 
 

@@ -343,3 +343,17 @@ def test_real_corridor_contract(real_lake, tmp_path, capsys):
     capsys.readouterr()
     main(["--lake", str(root), "metrics", "--dataset", "corridor", "--format", "csv"])
     assert "hog_seq5" in [line.split(",")[0] for line in capsys.readouterr().out.splitlines()]
+
+
+def test_results_kept_when_adding_or_rerunning_dropped_when_a_technique_changes(tmp_path, capsys):
+    lake, _ = synthetic_lake(tmp_path / "l")
+    vpr(lake, "metrics", "-d", "seq")
+    assert lake.has_partition("technique_metrics", dataset="seq")
+    vpr(lake, "seqmatch", "-d", "seq", "-t", "hog")  # a new technique: no stored result includes it
+    assert lake.has_partition("technique_metrics", dataset="seq")
+    vpr(lake, "seqmatch", "-d", "seq", "-t", "hog", "--replace")  # the very same matrix again
+    assert lake.has_partition("technique_metrics", dataset="seq")
+    capsys.readouterr()
+    vpr(lake, "seqmatch", "-d", "seq", "-t", "hog", "--replace", "--length", "5", "--normalise", "none")
+    assert "results of seq were dropped" in capsys.readouterr().err
+    assert not lake.has_partition("technique_metrics", dataset="seq")

@@ -21,6 +21,7 @@ from conftest import build_lake
 
 from vpr_analytics import sqlfiles
 from vpr_analytics.analytics import (
+    sequence,
     catalog,
     complementarity,
     fusion,
@@ -211,9 +212,12 @@ def analytics(engine, dataset: str, techniques: list[str], datasets: list[str]) 
     # the derived views (system_runs, system_outcomes)
     out["vote_significance"] = voting.vote_significance(engine, decisions, dataset, techniques, config)
     out["leaderboard"] = leaderboard.leaderboard(engine, dataset)
-    out["system_outcomes"] = engine.query(
-        "SELECT dataset, system, family, run_id, query_id, match_ref_id, score, correct, cost, n_techniques "
-        "FROM system_outcomes_latest WHERE dataset = $d ORDER BY family, system, run_id, query_id", {"d": dataset})
+    # sequence matching (docs/methods.md §13) of the first technique, every normalisation, edges and
+    # velocities other than 1 (the source is made directly: these small GTs are not frame-aligned)
+    for how, length, velocities in (("minmax", 5, [1.0]), ("zscore", 3, [0.5, 1.0, 2.0]), ("none", 7, [0.8, 1.25])):
+        src = sequence.sequence_source(engine, dataset, techniques[0])
+        out[f"seq_{how}"] = sequence.seq_block(engine, src, sequence.offsets_frame(length, velocities), length,
+                                               how, 0, src.n_queries).sort("query_id", "ref_id")
     return out
 
 

@@ -6,24 +6,30 @@
 -- description: (q' - k, r' - o); only cells with 0 <= q < Q (the range asked) and 0 <= r < R are kept,
 -- description: and a term exists only where (q + k, r + o) is a stored cell, so the mean runs over
 -- description: the valid terms. Grouped by (q, r, v) for the mean, then by (q, r) for the max.
--- description: The k = 0 term is always valid, so no cell is empty.
+-- description: The k = 0 term is always valid, so no cell is empty. Each term is rounded to a whole
+-- description: multiple of $quantum (a power of two far below the values' scale) and the terms are
+-- description: summed as integers: the mean is the same in any order (any thread count, any engine).
 -- param: q_lo    the first query id computed (inclusive)
 -- param: q_hi    the last query id computed (exclusive)
 -- param: n_refs  R, the dataset's number of references
+-- param: quantum  the resolution of the terms (a power of two)
 -- input: seq_normalised (query_id, ref_id, normalised)  sequence/normalised over [q_lo - h, q_hi + h)
 -- input: seq_offsets (velocity, k, dr)  one row per velocity v and offset k: dr = floor(v k + 0.5)
-WITH ss_terms AS (
+WITH ss_units AS (
+    SELECT query_id, ref_id, CAST(round(normalised / $quantum) AS BIGINT) AS units FROM seq_normalised
+),
+ss_terms AS (
     SELECT n.query_id - o.k AS query_id,
            n.ref_id - o.dr AS ref_id,
            o.velocity,
-           n.normalised
-    FROM seq_normalised AS n
+           n.units
+    FROM ss_units AS n
     CROSS JOIN seq_offsets AS o
     WHERE n.query_id - o.k >= $q_lo AND n.query_id - o.k < $q_hi
       AND n.ref_id - o.dr >= 0 AND n.ref_id - o.dr < $n_refs
 ),
 ss_means AS (
-    SELECT query_id, ref_id, velocity, avg(normalised) AS mean_n
+    SELECT query_id, ref_id, velocity, CAST(sum(units) AS DOUBLE) * $quantum / count(*) AS mean_n
     FROM ss_terms
     GROUP BY query_id, ref_id, velocity
 )

@@ -49,18 +49,43 @@ def offsets_frame(length: int, velocities: Sequence[float]) -> pl.DataFrame:
 
 @dataclass(frozen=True)
 class SequenceSource:
-    """A dataset and technique sequence matching may read: its size and how it is stored."""
+    """A dataset and technique sequence matching may read: its size, how it is stored, and the
+    largest |similarity| of its matrix (score_stats), which sets the integer sums' resolution."""
 
     dataset: str
     technique: str
     n_queries: int
     n_refs: int
     soft_masked: bool | None
+    magnitude: float = 1.0
+    top_k: int | None = None
 
 
-def check_sequence_dataset(engine: Engine, dataset: str) -> tuple[int, int]:
-    """(Q, R) of `dataset`; a VprError when its GT does not say the frames are in traversal order."""
-    rows = engine.query("SELECT n_queries, n_refs, frame_aligned, gt_radius, gt_tolerance FROM datasets "
+TERM_BITS = 40
+"""Each summed term is a whole multiple of 2^-TERM_BITS times the bound of its magnitude: at most
+2^TERM_BITS units each, so a sum of up to 2^20 terms stays below 2^60 (int64, any engine)."""
+
+
+def quantum(bound: float, bits: int = TERM_BITS) -> float:
+    """The power of two 2^(e - bits), 2^e the least power of two >= `bound`: the resolution of the
+    integer sums of terms whose magnitude is at most `bound`."""
+    if not bound > 0 or not math.isfinite(bound):
+        return math.ldexp(1.0, -bits)
+    return math.ldexp(1.0, math.frexp(bound)[1] - bits)
+
+
+def quanta(source: SequenceSource, normalise: str) -> dict[str, float]:
+    """The resolutions of the sums: of the similarities (the mean), of their squared deviations
+    (the variance) and of the normalised terms (the window means). A population z-score is at
+    most sqrt(R - 1) in magnitude, a min-max value at most 1."""
+    b = source.magnitude
+    bound_n = {"minmax": 1.0, "zscore": math.sqrt(max(source.n_refs, 1)), "none": b}[normalise]
+    return {"quantum": quantum(b), "quantum_sq": quantum(4 * b * b), "quantum_n": quantum(bound_n)}
+
+
+def check_sequence_dataset(engine: Engine, dataset: str) -> None:
+    """A VprError when the dataset's GT does not say its frames are in traversal order."""
+    rows = engine.query("SELECT frame_aligned, gt_radius FROM datasets "
                         "WHERE dataset = $d", {"d": dataset}).to_dicts()
     if not rows:
         raise VprError(f"dataset {dataset} is not in the lake (see `vpr datasets`)")
@@ -69,21 +94,33 @@ def check_sequence_dataset(engine: Engine, dataset: str) -> tuple[int, int]:
         raise VprError(f"dataset {dataset}: sequence matching needs queries and references in traversal order, "
                        "and its GT is neither frame-aligned nor built from positions (ingest it with "
                        "--gt-tolerance N, --frame-aligned, or query and ref positions)")
-    return int(row["n_queries"]), int(row["n_refs"])
 
 
 def check_sequence_source(engine: Engine, dataset: str, technique: str) -> SequenceSource:
-    """The technique as sequence matching reads it; refused when the lake lacks it or stores it top-K."""
-    n_queries, n_refs = check_sequence_dataset(engine, dataset)
+    """The technique as sequence matching reads it; refused when the dataset's frames are not in
+    traversal order, or the lake lacks the technique or stores it top-K."""
+    check_sequence_dataset(engine, dataset)
+    source = sequence_source(engine, dataset, technique)
+    if source.top_k is not None and source.top_k < source.n_refs:
+        raise VprError(f"technique {technique} of dataset {dataset} is stored top-K (K = {source.top_k} of "
+                       f"{source.n_refs} references): sequence matching needs the full matrix; ingest it "
+                       "without --top-k")
+    return source
+
+
+def sequence_source(engine: Engine, dataset: str, technique: str) -> SequenceSource:
+    """The size, storage and magnitude of a stored technique (no check of the dataset's order)."""
+    size = engine.query("SELECT n_queries, n_refs FROM datasets WHERE dataset = $d", {"d": dataset})
     rows = engine.query("SELECT top_k, soft_masked FROM techniques WHERE dataset = $d AND technique = $t",
                         {"d": dataset, "t": technique}).to_dicts()
-    if not rows:
+    if size.height != 1 or not rows:
         raise VprError(f"technique {technique} is not in dataset {dataset} (see `vpr datasets`)")
-    top_k = rows[0]["top_k"]
-    if top_k is not None and top_k < n_refs:
-        raise VprError(f"technique {technique} of dataset {dataset} is stored top-K (K = {top_k} of {n_refs} "
-                       "references): sequence matching needs the full matrix; ingest it without --top-k")
-    return SequenceSource(dataset, technique, n_queries, n_refs, rows[0]["soft_masked"])
+    stats = engine.query("SELECT max(greatest(abs(min_similarity), abs(max_similarity))) AS b FROM score_stats "
+                         "WHERE dataset = $d AND technique = $t", {"d": dataset, "t": technique})
+    magnitude = stats["b"][0] if stats.height else None
+    return SequenceSource(dataset, technique, int(size["n_queries"][0]), int(size["n_refs"][0]),
+                          rows[0]["soft_masked"], float(magnitude) if magnitude is not None else 1.0,
+                          rows[0]["top_k"])
 
 
 def query_blocks(n_queries: int, n_refs: int, block_cells: int = BLOCK_CELLS) -> list[tuple[int, int]]:
@@ -96,11 +133,14 @@ def seq_block(engine: Engine, source: SequenceSource, offsets: pl.DataFrame, len
               q_lo: int, q_hi: int) -> pl.DataFrame:
     """seq_S for the queries [q_lo, q_hi): rows (query_id, ref_id, similarity), one per cell."""
     h = (length - 1) // 2
+    q = quanta(source, normalise)
     with engine.pipeline("seqmatch") as p:
         p.frame("seq_offsets", offsets)
         p.step("seq_normalised", "sequence/normalised", dataset=source.dataset, technique=source.technique,
-               normalise=normalise, q_lo=max(0, q_lo - h), q_hi=min(source.n_queries, q_hi + h))
-        p.step("seq_scores", "sequence/seq_scores", q_lo=q_lo, q_hi=q_hi, n_refs=source.n_refs)
+               normalise=normalise, q_lo=max(0, q_lo - h), q_hi=min(source.n_queries, q_hi + h),
+               quantum=q["quantum"], quantum_sq=q["quantum_sq"])
+        p.step("seq_scores", "sequence/seq_scores", q_lo=q_lo, q_hi=q_hi, n_refs=source.n_refs,
+               quantum=q["quantum_n"])
         return p.fetch_one("seq_scores")
 
 

@@ -40,7 +40,8 @@ def seqmatch_command(ctx: Context, dataset: str, techniques: tuple[str, ...], se
     if run.report.replaced:
         note(f"replaced {', '.join(run.report.replaced)}")
     if run.report.dropped_results:
-        note(f"the stored results of {ds} were dropped (computed without the new techniques); rerun the analyses")
+        note(f"the stored results of {ds} were dropped (they may include a replaced technique, now different); "
+             "rerun the analyses")
     note(f"stored {', '.join(run.report.techniques)} in dataset {ds} (scores, score_stats, outcomes, techniques)")
     emit(run.summary, fmt, title=f"sequence techniques of {ds} (velocities {settings.velocities}, "
                                  f"{settings.normalise})", columns=SWEEP_COLUMNS)
