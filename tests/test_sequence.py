@@ -357,3 +357,34 @@ def test_results_kept_when_adding_or_rerunning_dropped_when_a_technique_changes(
     vpr(lake, "seqmatch", "-d", "seq", "-t", "hog", "--replace", "--length", "5", "--normalise", "none")
     assert "results of seq were dropped" in capsys.readouterr().err
     assert not lake.has_partition("technique_metrics", dataset="seq")
+
+
+def test_report_sequences_section_from_stored_results(tmp_path, capsys):
+    from vpr_analytics.report.build import write_report
+    from vpr_analytics.report.data import ReportData
+    from vpr_analytics.report.sections import sequences
+
+    lake, _ = synthetic_lake(tmp_path / "l")
+    vpr(lake, "metrics", "-d", "seq")
+    with Engine(lake.root) as eng:
+        assert "sequences" not in write_report(eng, lake, ["seq"], tmp_path / "none.html").sections
+    vpr(lake, "seqmatch", "-d", "seq", "-t", "hog,sad", "--length", "3,7")
+    vpr(lake, "metrics", "-d", "seq")
+    vpr(lake, "complementarity", "-d", "seq")
+    vpr(lake, "vote", "-d", "seq", "-t", "hog_seq7,sad_seq7,hog_seq3", "--scheme", "plurality,borda")
+    capsys.readouterr()
+    with Engine(lake.root) as eng:
+        result = write_report(eng, lake, ["seq"], tmp_path / "r.html")
+        assert "sequences" in result.sections and not [n for n in result.notes if "metrics" in n]
+        data = ReportData(eng, lake, ["seq"])
+        title, table = sequences.lengths_table(data, ["seq"])
+        metrics = eng.query("SELECT technique, accuracy FROM technique_metrics WHERE dataset = 'seq' "
+                            "AND recall_base = 'all'")
+    acc = dict(metrics.rows())
+    assert table["technique"].to_list() == ["hog_seq3", "hog_seq7", "sad_seq3", "sad_seq7"]
+    for row in table.iter_rows(named=True):
+        assert row["r_at_1"] == acc[row["technique"]] and row["single_r_at_1"] == acc[row["source_technique"]]
+    text = (tmp_path / "r.html").read_text()
+    for title in ("R@1 against sequence length on seq", "A technique and its sequence versions on seq",
+                  "Voting among sequence techniques on seq"):
+        assert title in text
