@@ -41,10 +41,11 @@ def offset(velocity: float, k: int) -> int:
 
 
 def offsets_frame(length: int, velocities: Sequence[float]) -> pl.DataFrame:
-    """The small table of the SQL join: one row (velocity, k, dr) per velocity and k in [-h, h]."""
+    """The small table of the SQL join: one row (velocity, velocity_index, k, dr) per velocity and k in [-h, h]."""
     h = (length - 1) // 2
-    rows = [(float(v), k, offset(v, k)) for v in velocities for k in range(-h, h + 1)]
-    return pl.DataFrame(rows, schema={"velocity": pl.Float64, "k": pl.Int32, "dr": pl.Int32}, orient="row")
+    rows = [(float(v), i, k, offset(v, k)) for i, v in enumerate(velocities) for k in range(-h, h + 1)]
+    return pl.DataFrame(rows, schema={"velocity": pl.Float64, "velocity_index": pl.Int32, "k": pl.Int32,
+                                      "dr": pl.Int32}, orient="row")
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,7 @@ def seq_block(engine: Engine, source: SequenceSource, offsets: pl.DataFrame, len
                normalise=normalise, q_lo=max(0, q_lo - h), q_hi=min(source.n_queries, q_hi + h),
                quantum=q["quantum"], quantum_sq=q["quantum_sq"])
         p.step("seq_scores", "sequence/seq_scores", q_lo=q_lo, q_hi=q_hi, n_refs=source.n_refs,
-               quantum=q["quantum_n"])
+               quantum=q["quantum_n"], n_velocities=offsets["velocity_index"].n_unique())
         return p.fetch_one("seq_scores")
 
 
