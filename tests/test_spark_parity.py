@@ -21,7 +21,6 @@ from conftest import build_lake
 
 from vpr_analytics import sqlfiles
 from vpr_analytics.analytics import (
-    sequence,
     catalog,
     complementarity,
     fusion,
@@ -29,6 +28,7 @@ from vpr_analytics.analytics import (
     metrics,
     oracle,
     protocol,
+    sequence,
     significance,
     switchhit,
     voting,

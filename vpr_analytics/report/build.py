@@ -20,7 +20,16 @@ from .data import ReportData
 from .items import ChartItem, Entry, Section, TableItem, TextItem
 from .marks import CURVE_POINTS, MAX_MARKS
 from .page import Provenance, render_page
-from .sections import complementarity, findings, protocol, sequences, switchfuse, switchhit, techniques, voting
+from .sections import (
+    complementarity,
+    findings,
+    protocol,
+    sequences,
+    switchfuse,
+    switchhit,
+    techniques,
+    voting,
+)
 
 SECTION_MODULES: list[ModuleType] = [findings, techniques, protocol, complementarity, switchhit, switchfuse, voting,
                                      sequences]
