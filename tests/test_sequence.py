@@ -17,7 +17,7 @@ from conftest import VPRBENCH, build_lake, require_shared
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from bench.ref_numpy import seq_scores_shifted
+from bench.ref_numpy import seq_normalised, seq_scores_shifted
 from vpr_analytics.analytics import sequence
 from vpr_analytics.cli.main import main
 from vpr_analytics.engine import Engine
@@ -30,22 +30,9 @@ from vpr_analytics.runs.sequence import run_seqmatch, run_sweep
 from vpr_analytics.settings import SeqMatchSettings
 
 
-def normalised(s: np.ndarray, how: str) -> np.ndarray:
-    s = s.astype(np.float64)
-    if how == "none":
-        return s
-    lo, hi = s.min(axis=1, keepdims=True), s.max(axis=1, keepdims=True)
-    const = hi == lo
-    if how == "minmax":
-        n = (s - lo) / np.where(const, 1.0, hi - lo)
-    else:
-        n = (s - s.mean(axis=1, keepdims=True)) / np.where(const, 1.0, s.std(axis=1, keepdims=True))
-    return np.where(const, 0.0, n)
-
-
 def direct(s: np.ndarray, length: int, velocities: list[float], how: str) -> np.ndarray:
     """seq_S[q, r] = max over v of the mean over valid k in [-h, h] of N[q + k, r + floor(v k + 0.5)]."""
-    n = normalised(s, how)
+    n = seq_normalised(s, how)  # per query; checked on its own by the hand-worked minmax and zscore cases
     q_n, r_n = n.shape
     h = (length - 1) // 2
     out = np.full((q_n, r_n), -np.inf)
