@@ -20,6 +20,10 @@ DATASETS = ("alpha", "beta")
 TECHNIQUES = ("amosnet", "calc", "cohog", "hog", "netvlad")
 
 ANALYSES: list[tuple[str, list[str]]] = [
+    # first, so every later command sees the same techniques on every run: a sequence technique
+    # of {b} (a rerun replaces it by the same matrix, so the stored results stay)
+    ("seqmatch", ["seqmatch", "-d", "{b}", "-t", "hog", "--length", "5", "--velocities", "0.8,1,1.25",
+                  "--normalise", "zscore", "--replace"]),
     ("metrics", ["metrics", "-d", "{a}"]),
     ("metrics queries", ["metrics", "-d", "{b}", "--recall-base", "queries"]),
     ("pr-curve", ["pr-curve", "-d", "{a}", "-t", "hog"]),
@@ -47,10 +51,7 @@ ANALYSES: list[tuple[str, list[str]]] = [
     ("switchfuse compare", ["switchfuse", "-d", "{b}", "--compare"]),
     ("metrics sweep", ["metrics", "-d", "{a}", "--sweep", "tolerance=0,1,2"]),
     ("leaderboard", ["leaderboard", "-d", "{a}"]),
-    # stored (a rerun replaces each by the same matrix: the results stay), then a sweep (stores nothing)
-    ("seqmatch", ["seqmatch", "-d", "{a}", "-t", "hog,netvlad", "--length", "3,5", "--velocities", "0.8,1,1.25",
-                  "--normalise", "zscore", "--replace"]),
-    ("seqmatch sweep", ["seqmatch", "-d", "{b}", "-t", "calc", "--length", "1,5,9", "--sweep"]),
+    ("seqmatch sweep", ["seqmatch", "-d", "{a}", "-t", "calc,netvlad", "--length", "1,5,9", "--sweep"]),
 ]
 
 

@@ -74,7 +74,9 @@ def sample_lake(tmp_path_factory) -> Path:
     result = pipeline(tmp / "lake", tmp, "--sample")
     assert result.exit_code == 0, result.output
     # the sample holds what every section needs: the report has them all, in display order
-    every = ", ".join(module.SECTION[0] for module in SECTION_MODULES)
+    # ... but Sequences, drawn only when the lake holds sequence techniques (`vpr seqmatch`,
+    # which the pipeline does not run: docs/methods.md §13)
+    every = ", ".join(module.SECTION[0] for module in SECTION_MODULES if module.SECTION[0] != "sequences")
     assert f"sections {every})" in result.stderr
     return tmp / "lake"
 

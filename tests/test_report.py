@@ -26,6 +26,8 @@ from vpr_analytics.report.build import build_chart, build_sections, chart_names,
 from vpr_analytics.report.data import ReportData
 from vpr_analytics.report.render import to_vega
 from vpr_analytics.runs.pairs import run_bounds
+from vpr_analytics.runs.sequence import run_seqmatch
+from vpr_analytics.settings import SeqMatchSettings
 
 # the eight thesis techniques, so the default SwitchFuse units resolve on the synthetic data
 TECHS = ["alexnet_vpr", "amosnet", "calc", "cohog", "hog", "hybridnet", "netvlad", "regionvlad"]
@@ -53,6 +55,10 @@ def analysed(tmp_path_factory) -> Lake:
         line = Positions("query", np.arange(q) * 10.0, np.zeros(q), None, "test")
         with Lake(root).transaction() as tx:
             tx.write("positions", positions_table(ds, line, Positions("ref", line.x, line.y, None, "test")))
+        # sequence techniques first (docs/methods.md §13; `vpr pipeline` does not make them), so the
+        # analyses include them and the Sequences section has its inputs
+        with Engine(root) as engine:
+            run_seqmatch(engine, Lake(root), ds, [TECHS[0]], SeqMatchSettings(length="3,5"), progress=False)
         skipped = run_analyses(root, ds)
         assert skipped == [], skipped
     with Engine(root) as engine:  # the one analysis over both datasets: the bounds of C_BA
@@ -130,7 +136,8 @@ def test_report_of_everything(analysed: Lake, tmp_path: Path) -> None:
     out = tmp_path / "r.html"
     with Engine(analysed.root) as engine:
         result = write_report(engine, analysed, ["alpha", "beta"], out)
-    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "switchfuse", "voting"]
+    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "switchfuse", "voting",
+                               "sequences"]
     text = out.read_text()
     assert text.index("<section id='findings'") < text.index("<section id='techniques'")
     specs = json.loads(text.split("<script type='application/json' id='vega-specs'>")[1].split("</script>")[0])

@@ -375,3 +375,22 @@ def test_report_sequences_section_from_stored_results(tmp_path, capsys):
     for title in ("R@1 against sequence length on seq", "A technique and its sequence versions on seq",
                   "Voting among sequence techniques on seq"):
         assert title in text
+
+
+@pytest.mark.spark
+@pytest.mark.parametrize("how", ["minmax", "zscore", "none"])
+def test_spark_gives_the_same_bits(tmp_path, engine_pair, how):
+    """The two statistics on Spark (sqlglot's transpilation of the DuckDB files) against DuckDB:
+    the integer sums make every cell bit-identical, edges and velocities other than 1 included."""
+    rng = np.random.default_rng(4)
+    s = (rng.normal(size=(13, 11)) * 5).astype(np.float32)
+    lake = lake_of(tmp_path / "l", {"t": s})
+    duck, spark = engine_pair(lake)
+    offsets = sequence.offsets_frame(5, [0.5, 1.0, 1.7])
+    got = []
+    for eng in (duck, spark):
+        src = sequence.check_sequence_source(eng, "seq", "t")
+        got.append(sequence.seq_block(eng, src, offsets, 5, how, 2, 11).sort("query_id", "ref_id"))
+    assert got[0].schema == got[1].schema and got[0].equals(got[1])
+    want = direct(s, 5, [0.5, 1.0, 1.7], how)[2:11]
+    np.testing.assert_allclose(got[1]["similarity"].to_numpy().reshape(9, 11), want, atol=1e-9 * max(1, np.abs(want).max()))
