@@ -25,6 +25,7 @@ from .sections import (
     confidence,
     findings,
     protocol,
+    sequences,
     switchfuse,
     switchhit,
     techniques,
@@ -32,7 +33,7 @@ from .sections import (
 )
 
 SECTION_MODULES: list[ModuleType] = [findings, techniques, protocol, complementarity, switchhit, confidence,
-                                     switchfuse, voting]
+                                     switchfuse, voting, sequences]
 
 
 def registry() -> dict[str, Entry]:

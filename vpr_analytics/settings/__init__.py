@@ -17,6 +17,7 @@ from .analyses import (
     MpfSettings,
     OracleSettings,
     SelectSettings,
+    SeqMatchSettings,
     SwitchFuseSettings,
     SwitchHitSettings,
     VoteSettings,
@@ -27,11 +28,12 @@ from .ingest import GtRequest, ScoresSettings, StorageSettings, TutorialSettings
 ALL: tuple[type[Settings], ...] = (
     FoldSettings, EvidenceSettings, EvidenceTableSettings, SwitchHitSettings, MpfSettings, SwitchFuseSettings,
     VoteSettings, MetricsSettings, OracleSettings, GtRequest, ScoresSettings, StorageSettings, TutorialSettings,
-    VmeSettings, CalibrationSettings, ConfidenceSettings, SelectSettings,
+    VmeSettings, CalibrationSettings, ConfidenceSettings, SelectSettings, SeqMatchSettings,
 )
 
 __all__ = [
-    "ALL", "CalibrationSettings", "ConfidenceSettings", "SelectSettings", "EvidenceSettings", "EvidenceTableSettings", "FoldSettings", "GtRequest", "MetricsSettings", "MpfSettings",
-    "OracleSettings", "ScoresSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
+    "ALL", "CalibrationSettings", "ConfidenceSettings", "EvidenceSettings", "EvidenceTableSettings", "FoldSettings",
+    "GtRequest", "MetricsSettings", "MpfSettings", "OracleSettings", "ScoresSettings", "SelectSettings",
+    "SeqMatchSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
     "SwitchHitSettings", "TutorialSettings", "VmeSettings", "VoteSettings",
 ]
