@@ -109,16 +109,22 @@ def whole_split(query_ids: np.ndarray | pl.Series) -> tuple[pl.DataFrame, pl.Dat
 
 
 def add_evidence_steps(p: Pipeline, dataset: str, techniques: list[str], config: EvidenceConfig,
-                       training: pl.DataFrame, test: pl.DataFrame) -> tuple[str, str]:
+                       training: pl.DataFrame, test: pl.DataFrame, *,
+                       values: pl.DataFrame | None = None) -> tuple[str, str]:
     """Add the evidence of docs/methods.md §3 to `p` as steps evidence_values, evidence_training,
     evidence_test, evidence_calibration, evidence_calibrated, evidence_bin_ids,
     evidence_bin_counts, evidence_likelihoods (per bin) and evidence_query (per test query);
-    returns the names of the last two."""
+    returns the names of the last two. `values` (rows of evidence/values) replaces the first
+    step: a model trained on one dataset's queries and deciding another's (`vpr recommend
+    --train-dataset`) gets both datasets' values there, query ids kept apart by the caller."""
     p.frame("evidence_training", training)
     p.frame("evidence_test", test)
     p.frame("evidence_bin_ids", pl.DataFrame({"bin": pl.Series(range(config.bins), dtype=pl.Int32)}))
-    p.step("evidence_values", "evidence/values", dataset=dataset, techniques=list(techniques),
-           evidence=config.evidence)
+    if values is not None:
+        p.frame("evidence_values", values)
+    else:
+        p.step("evidence_values", "evidence/values", dataset=dataset, techniques=list(techniques),
+               evidence=config.evidence)
     p.step("evidence_calibration", "evidence/calibration")
     p.step("evidence_calibrated", "evidence/calibrated", calibration=config.calibration, bins=int(config.bins))
     p.step("evidence_bin_counts", "evidence/bin_counts")

@@ -14,6 +14,7 @@ from .analyses import (
     MetricsSettings,
     MpfSettings,
     OracleSettings,
+    RecommendSettings,
     SwitchFuseSettings,
     SwitchHitSettings,
     VoteSettings,
@@ -23,12 +24,13 @@ from .ingest import GtRequest, ScoresSettings, StorageSettings, TutorialSettings
 
 ALL: tuple[type[Settings], ...] = (
     FoldSettings, EvidenceSettings, EvidenceTableSettings, SwitchHitSettings, MpfSettings, SwitchFuseSettings,
-    VoteSettings, MetricsSettings, OracleSettings, GtRequest, ScoresSettings, StorageSettings, TutorialSettings,
+    VoteSettings, MetricsSettings, OracleSettings, RecommendSettings, GtRequest, ScoresSettings, StorageSettings, TutorialSettings,
     VmeSettings,
 )
 
 __all__ = [
     "ALL", "EvidenceSettings", "EvidenceTableSettings", "FoldSettings", "GtRequest", "MetricsSettings", "MpfSettings",
-    "OracleSettings", "ScoresSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
+    "OracleSettings",
+    "RecommendSettings", "ScoresSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
     "SwitchHitSettings", "TutorialSettings", "VmeSettings", "VoteSettings",
 ]

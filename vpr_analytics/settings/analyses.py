@@ -118,3 +118,20 @@ class OracleSettings(Settings):
     top: int = setting(5, "How many best subsets to list.", short="-n", low=1)
     method: str = setting("auto", f"auto: exhaustive when C(n, K) <= {MAX_EXHAUSTIVE}, else greedy.",
                           choices=ORACLE_METHODS)
+
+
+RECOMMEND_FAMILIES = ("single", "fusion", "voting", "switchhit", "switchfuse", "mpf")
+
+
+@dataclass(frozen=True)
+class RecommendSettings(FoldSettings):
+    """`vpr recommend` (docs/methods.md §14): the outer folds (--folds, --fold-order, --seed; each
+    trained candidate's inner cross-validation uses the same scheme inside the outer training
+    queries), the budget and the candidate families. Every candidate runs with its own
+    analysis's defaults (SwitchHit, MPF, voting: docs/methods.md §4-6)."""
+
+    max_cost: float | None = setting(None, "Drop candidates that may run more than C techniques per query "
+                                           "(default: no limit).", kind=float, low=1, metavar="C")
+    families: str = setting("all", "Candidate families, comma-separated: all, or some of "
+                                   f"{', '.join(RECOMMEND_FAMILIES)} (single is always included: the baseline).")
+    units: Path | None = like(SwitchFuseSettings, "units")
