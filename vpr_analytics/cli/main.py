@@ -54,6 +54,9 @@ LAZY_COMMANDS: dict[str, LazyCommand] = {
     "leaderboard": LazyCommand((_M + "leaderboard",), "Every system of the dataset (each technique, each stored run of "
                                "SwitchHit, SwitchFuse, fusion and voting), sorted by accuracy, cost and name, against "
                                "the best single technique."),
+    "recommend": LazyCommand((_M + "recommend",), "Which system to deploy: the best candidate ensemble under a cost "
+                             "budget, its accuracy estimated by nested cross-validation against the best single "
+                             "technique."),
     "fuse": LazyCommand((_M + "fusion",),
                         "Fuse a fixed set of techniques for every query: normalise, sum, argmax (docs/methods.md §5)."),
     "switchfuse": LazyCommand((_M + "fusion",), "SwitchFuse: each unit picks a technique per query by SwitchHit; the "
