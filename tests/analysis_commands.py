@@ -46,6 +46,8 @@ ANALYSES: list[tuple[str, list[str]]] = [
     ("vote significance", ["vote", "-d", "{a}", "--scheme", "plurality,borda,condorcet", "--significance"]),
     ("switchfuse compare", ["switchfuse", "-d", "{b}", "--compare"]),
     ("metrics sweep", ["metrics", "-d", "{a}", "--sweep", "tolerance=0,1,2"]),
+    ("recommend", ["recommend", "-d", "{a}"]),
+    ("recommend transfer", ["recommend", "-d", "{b}", "--train-dataset", "{a}", "--max-cost", "3"]),
     ("leaderboard", ["leaderboard", "-d", "{a}"]),
 ]
 

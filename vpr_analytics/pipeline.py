@@ -11,7 +11,8 @@
    sweeps the dataset supports (tolerance when frame-aligned, radius with positions),
    complementarity, mcnemar, oracle subsets, SwitchHit on a default combination, SwitchFuse
    (when the units' techniques exist), the fusion of every technique, voting with every
-   scheme, and last the leaderboard of every stored system;
+   scheme, the recommendation (`vpr recommend`: the nested-CV grid over the techniques), and
+   last the leaderboard of every stored system;
 3. the report, built from those stored results; it opens with the findings.
 A step whose inputs the dataset cannot give (e.g. one technique only) is skipped with a
 note; any other failure stops the pipeline. Each step opens its own engine over the lake as
@@ -35,9 +36,10 @@ from .runs.fusion import run_fuse, run_switchfuse
 from .runs.leaderboard import run_leaderboard
 from .runs.metrics import run_metrics, run_sweep
 from .runs.pairs import run_complementarity, run_mcnemar, run_oracle
+from .runs.recommend import run_recommend
 from .runs.switching import run_switchhit
 from .runs.voting import run_vote
-from .settings import OracleSettings
+from .settings import OracleSettings, RecommendSettings
 from .slug import slugify
 
 THESIS_COMBINATION = ["netvlad", "amosnet", "cohog"]  # one of the thesis's Corridor combinations (docs/methods.md §4)
@@ -226,6 +228,9 @@ def analysis_steps(lake: Lake | Path, dataset: str, techniques: list[str], switc
     steps.append(Step("switchfuse", lambda e, lk: run_switchfuse(e, lk, dataset, wait=wait), optional=True))
     steps.append(Step("fuse", lambda e, lk: run_fuse(e, lk, dataset, techniques, wait=wait), optional=True))
     steps.append(Step("vote", lambda e, lk: run_vote(e, lk, dataset, techniques, ALL_SCHEMES, wait=wait),
+                      optional=True))
+    steps.append(Step("recommend", lambda e, lk: run_recommend(e, lk, dataset, RecommendSettings(),
+                                                               techniques=techniques, wait=wait, progress=False),
                       optional=True))
     return [*steps, board]
 

@@ -167,7 +167,10 @@ def load_data(engine: Engine, dataset: str, settings: RecommendSettings,
     have = catalog.dataset_techniques(engine, dataset)
     if not have:
         raise VprError(f"dataset {dataset!r} has no techniques in the lake (ingest it first)")
-    techs = sorted(have if techniques is None else techniques)
+    missing = sorted(set(techniques or ()) - set(have))
+    if missing:
+        raise VprError(f"technique(s) {', '.join(missing)} not in dataset {dataset!r}; it has: {', '.join(have)}")
+    techs = sorted(set(have if techniques is None else techniques))
     ids = catalog.dataset_query_ids(engine, dataset, techs)
     if ids.size == 0:
         raise VprError(f"no outcomes for dataset {dataset!r} in the lake (ingest it first)")
@@ -433,16 +436,20 @@ def grid(data: DatasetData, families: list[str],
 
 
 def recommend(engine: Engine, dataset: str, settings: RecommendSettings, *, train_dataset: str | None = None,
+              techniques: list[str] | None = None,
               progress: Callable[[str], None] | None = None) -> Recommendation:
-    """`vpr recommend` (docs/methods.md §14): the nested-CV recommendation for `dataset`, or with
-    `train_dataset` the pick selected and fitted on all of it, evaluated on `dataset`."""
+    """`vpr recommend` (docs/methods.md §14): the nested-CV recommendation for `dataset` (over
+    `techniques`, default all of it), or with `train_dataset` the pick selected and fitted on all
+    of it, evaluated on `dataset`."""
     settings.validate()
     families = parse_families(settings.families)
     if train_dataset is None or train_dataset == dataset:
-        data = load_data(engine, dataset, settings)
+        data = load_data(engine, dataset, settings, techniques)
         cands, correct = grid(data, families, progress)
         return evaluate_nested(dataset, settings, data.plan, cands, correct, families, data.notes)
     target_have = set(catalog.dataset_techniques(engine, dataset))
+    if techniques is not None:
+        target_have &= set(techniques)
     if not target_have:
         raise VprError(f"dataset {dataset!r} has no techniques in the lake (ingest it first)")
     train_have = set(catalog.dataset_techniques(engine, train_dataset))

@@ -65,8 +65,8 @@ def fold_rows(rec: Recommendation) -> pl.DataFrame:
 
 
 def run_recommend(engine: Engine, lake: Lake, dataset: str, settings: RecommendSettings, *,
-                  train_dataset: str | None = None, save: bool = True, wait: bool = True,
-                  progress: bool = True) -> Recommendation:
+                  train_dataset: str | None = None, techniques: list[str] | None = None, save: bool = True,
+                  wait: bool = True, progress: bool = True) -> Recommendation:
     """The recommendation for `dataset` (docs/methods.md §14) with a progress line (one step per
     family), stored (with `save`) as the (dataset, train_dataset) partitions of recommendations
     and recommend_folds, in one transaction."""
@@ -76,7 +76,8 @@ def run_recommend(engine: Engine, lake: Lake, dataset: str, settings: RecommendS
     n = len(parse_families(settings.families))
     label = f"recommend {dataset}" + (f" (trained on {train_dataset})" if train_dataset else "")
     with Progress(n, label, unit="families", enabled=progress) as bar:
-        rec = recommend(engine, dataset, settings, train_dataset=train_dataset, progress=lambda _: bar.update())
+        rec = recommend(engine, dataset, settings, train_dataset=train_dataset, techniques=techniques,
+                        progress=lambda _: bar.update())
     rec.seconds = time.monotonic() - start
     if save:
         part = {"dataset": rec.dataset, "train_dataset": rec.train_dataset}

@@ -14,9 +14,11 @@ from ...display import format_float
 from .. import charts
 from ..data import ReportData
 from ..items import Entry, Line
+from . import recommendation
 
 SECTION = ("findings", "Findings",
-           "Every system the lake holds for the dataset (each technique, each stored run of SwitchHit, SwitchFuse, "
+           "The recommendation (which system to deploy, estimated by nested cross-validation: docs/methods.md §14), "
+           "then every system the lake holds for the dataset (each technique, each stored run of SwitchHit, SwitchFuse, "
            "fusion and voting) against the best single technique: McNemar's exact binomial p, Holm-corrected over "
            "the leaderboard's rows (p_holm), decides \"significant\"; accuracies carry 95 % Wilson intervals "
            "(docs/methods.md §7, §14).")
@@ -196,6 +198,7 @@ def table(data: ReportData, datasets: list[str]) -> tuple[str, pl.DataFrame, str
 
 
 ENTRIES = [
+    *recommendation.ENTRIES,  # the Findings open with the recommendation
     Entry("findings-summary", "findings", "the verdicts against the best single technique (leaderboard)", summary,
           kind="text"),
     Entry("findings-intervals", "findings", "accuracy of every system with its 95 % Wilson interval", intervals),
