@@ -354,9 +354,15 @@ def test_findings_lead_the_report(analysed: Lake) -> None:
     with Engine(analysed.root) as engine:
         sections = build_sections(ReportData(engine, analysed, ["alpha"]))
         board = leaderboard(engine, "alpha")
+        stored = engine.query("SELECT pick FROM recommendations WHERE dataset = 'alpha' AND train_dataset = 'alpha'")
     assert sections[0].id == "findings"
     names = [i.name for i in sections[0].items]
-    assert names == ["findings-summary", "findings-intervals", "leaderboard-table"]
+    assert names == ["recommendation-summary", "recommendation-folds", "recommendation-table",
+                     "findings-summary", "findings-intervals", "leaderboard-table"]
+    recommended = sections[0].items[0]  # the recommendation opens the findings, from the stored table
+    assert isinstance(recommended, TextItem) and recommended.lines[0].attrs["system"] == stored["pick"].item()
+    assert recommended.lines[0].text.startswith(f"Deploy {stored['pick'].item()} ")
+    del sections[0].items[:3]
     text = sections[0].items[0]
     assert isinstance(text, TextItem)
     assert text.lines[0].attrs == {"family": "technique", "system": board["reference"][0], "verdict": "reference"}

@@ -176,7 +176,7 @@ def test_the_pipeline_stores_what_the_commands_store(tmp_path: Path) -> None:
                 *[["oracle", "-d", "alpha", "--size", str(k), "--top", "1"] for k in ORACLE_SIZES],
                 ["switchhit", "-d", "alpha", "-t", ",".join(THESIS_COMBINATION)], ["switchfuse", "-d", "alpha"],
                 ["fuse", "-d", "alpha", "-t", every], ["vote", "-d", "alpha", "-t", every, "--scheme", "all"],
-                ["leaderboard", "-d", "alpha"]]
+                ["recommend", "-d", "alpha"], ["leaderboard", "-d", "alpha"]]
     for argv in commands:
         code, _, err = _vpr(by_hand, *argv)
         assert code == 0, (argv, err)

@@ -54,7 +54,8 @@ def _datasets(ctx: Context, names: tuple[str, ...]) -> list[str]:
 def report_command(ctx: Context, datasets: tuple[str, ...], techniques: tuple[str, ...], out: Path) -> None:
     """Write one self-contained HTML report (opens offline) of what the lake holds for the datasets.
 
-    The report shows only stored results, as the analyses wrote them: findings (`vpr
+    The report shows only stored results, as the analyses wrote them: the recommendation (`vpr
+    recommend`) and findings (`vpr
     leaderboard`), techniques (`vpr metrics`), protocol (`vpr metrics --sweep`),
     complementarity (`vpr complementarity`, `oracle`, `complementarity bounds` over the
     datasets), SwitchHit, SwitchFuse and voting; a section appears when its tables exist, and

@@ -38,7 +38,7 @@ def summary_row(rec: Recommendation) -> pl.DataFrame:
         "best_single_accuracy": b["held_out_accuracy"], "best_single_accuracy_low": b["held_out_accuracy_low"],
         "best_single_accuracy_high": b["held_out_accuracy_high"], "n_sf": m["n_first_only"],
         "n_fs": m["n_second_only"], "z": m["z"], "p": m["p_value"], "significant": m["significant"],
-        "seconds": rec.seconds, "created_at": datetime.now(UTC),
+        "created_at": datetime.now(UTC),
     }
     return _frame("recommendations", [row])
 
