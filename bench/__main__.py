@@ -12,7 +12,7 @@ import sys
 import time
 import traceback
 
-from . import cases_analytics, cases_cli, cases_core, cases_lake, cases_scale, cases_voting
+from . import cases_analytics, cases_cli, cases_core, cases_lake, cases_recommend, cases_scale, cases_voting
 from .data import cleanup
 from .harness import QUICK, machine, print_rows, verdict, write_results
 
@@ -27,6 +27,7 @@ CASES = [
     cases_analytics.bench_switchhit,
     cases_analytics.bench_switchfuse,
     cases_voting.bench_voting,
+    cases_recommend.bench_recommend,
     cases_lake.bench_verification,
     cases_core.bench_hog,
     cases_scale.bench_scaling,
