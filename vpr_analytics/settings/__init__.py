@@ -8,6 +8,8 @@ declared anywhere else.
 from __future__ import annotations
 
 from .analyses import (
+    CalibrationSettings,
+    ConfidenceSettings,
     EvidenceSettings,
     EvidenceTableSettings,
     FoldSettings,
@@ -15,6 +17,7 @@ from .analyses import (
     MpfSettings,
     OracleSettings,
     RecommendSettings,
+    SelectSettings,
     SwitchFuseSettings,
     SwitchHitSettings,
     VoteSettings,
@@ -24,13 +27,13 @@ from .ingest import GtRequest, ScoresSettings, StorageSettings, TutorialSettings
 
 ALL: tuple[type[Settings], ...] = (
     FoldSettings, EvidenceSettings, EvidenceTableSettings, SwitchHitSettings, MpfSettings, SwitchFuseSettings,
-    VoteSettings, MetricsSettings, OracleSettings, RecommendSettings, GtRequest, ScoresSettings, StorageSettings, TutorialSettings,
-    VmeSettings,
+    VoteSettings, MetricsSettings, OracleSettings, RecommendSettings, GtRequest, ScoresSettings, StorageSettings,
+    TutorialSettings, VmeSettings, CalibrationSettings, ConfidenceSettings, SelectSettings,
 )
 
 __all__ = [
-    "ALL", "EvidenceSettings", "EvidenceTableSettings", "FoldSettings", "GtRequest", "MetricsSettings", "MpfSettings",
-    "OracleSettings",
-    "RecommendSettings", "ScoresSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
+    "ALL", "CalibrationSettings", "ConfidenceSettings", "SelectSettings", "EvidenceSettings", "EvidenceTableSettings",
+    "FoldSettings", "GtRequest", "MetricsSettings", "MpfSettings", "OracleSettings", "RecommendSettings",
+    "ScoresSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
     "SwitchHitSettings", "TutorialSettings", "VmeSettings", "VoteSettings",
 ]
