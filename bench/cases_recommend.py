@@ -1,4 +1,4 @@
-"""`vpr recommend`'s grid on SPEDTEST (docs/methods.md §14): 542 candidates, 4 outer folds, nested.
+"""`vpr recommend`'s grid on SPEDTEST (docs/methods.md §14): 707 candidates, 4 outer folds, nested.
 
 Ours: the whole nested grid (analytics.recommend_families.recommend). Baseline `per_candidate`:
 what a script calling the analyses one candidate at a time would run for the in-sample fit
@@ -52,7 +52,7 @@ def bench_recommend() -> list[Row]:
 
     def check(rec, got) -> None:
         names = [c.name for c in rec.candidates]
-        assert len(names) == 542, len(names)
+        assert len(names) == 707, len(names)
         del names  # fit F of the grid is recomputed below from the same families
         from vpr_analytics.analytics.recommend_families import FusionFamily, SwitchHitFamily, load_data
 
@@ -65,8 +65,8 @@ def bench_recommend() -> list[Row]:
                     raise AssertionError(f"{c.name}: the grid's in-sample outcomes differ from the analysis'")
 
     n_grid = 165 + 360
-    return compare("recommend grid (nested, 4 outer folds)", shape(ds, q, r, len(techs), candidates=542, folds=4),
+    return compare("recommend grid (nested, 4 outer folds)", shape(ds, q, r, len(techs), candidates=707, folds=4),
                    ours, {"per_candidate": per_candidate}, check=check, repeat=pick(3, 1),
                    per_query={"per_candidate": n_grid / (2 * n_sample)},
-                   extra={"baseline_candidates_timed": 2 * n_sample, "grid_candidates": 542},
+                   extra={"baseline_candidates_timed": 2 * n_sample, "grid_candidates": 707},
                    targets={"per_candidate": 1.0})

@@ -179,12 +179,32 @@ def test_in_sample_fit_is_the_stored_analyses(better_lake):
             np.testing.assert_array_equal(got[0, f, held], got[0, data.plan.n_folds, held])
 
 
+def test_selection_fit_is_vpr_select(better_lake):
+    """Fit F of the selection family decides like `vpr select` (argmax, the outer folds); the
+    held-out fold's calibrator never saw it (a fold's p changes when its queries' outcomes do not
+    enter the training)."""
+    from vpr_analytics.analytics import selection
+    from vpr_analytics.analytics.recommend_families import SelectionFamily
+    from vpr_analytics.settings import SelectSettings
+
+    with Engine(better_lake.root) as eng:
+        data = load_data(eng, "syn", RecommendSettings())
+        family = SelectionFamily()
+        cands = [c for c in family.candidates(data) if c.name in ("select:a+b+c", "select:b+e", "select:c+d")]
+        got = family.decide(data, cands)
+        prob = selection.probabilities(eng, "syn", data.techniques, SelectSettings(folds=4))
+        for i, c in enumerate(cands):
+            want = selection.decide(prob, list(c.techniques), SelectSettings(folds=4))["correct"].to_numpy()
+            np.testing.assert_array_equal(got[i, data.plan.n_folds], want)
+        assert len(family.candidates(data)) == 10 + 10 and {c.cost for c in family.candidates(data)} == {2, 3}
+
+
 def test_max_cost_and_families(better_lake):
     with Engine(better_lake.root) as eng:
         data = load_data(eng, "syn", RecommendSettings(max_cost=2))
         cands, correct = grid(data, parse_families("all"))
         assert max(c.cost for c in cands) <= 2
-        assert {c.family for c in cands} == {"single", "fusion"}
+        assert {c.family for c in cands} == {"single", "fusion", "selection"}
         assert correct.shape == (len(cands), 5, data.query_ids.size)
         rec = recommend(eng, "syn", RecommendSettings(max_cost=2))
         assert rec.final_pick.cost <= 2
@@ -204,7 +224,7 @@ def _two_datasets(tmp_path):
 def test_transfer_to_a_copy_is_the_whole_fit(tmp_path):
     lake = _two_datasets(tmp_path)  # "two" is a copy of "one"
     with Engine(lake.root) as eng:
-        rec = recommend(eng, "two", RecommendSettings(families="single,switchhit,mpf"), train_dataset="one")
+        rec = recommend(eng, "two", RecommendSettings(families="single,switchhit,mpf,selection"), train_dataset="one")
         assert rec.transfer and rec.recommended.folds == []
         one = load_data(eng, "one", RecommendSettings())
         two = load_data(eng, "two", RecommendSettings())
@@ -216,6 +236,20 @@ def test_transfer_to_a_copy_is_the_whole_fit(tmp_path):
             queries = p.fetch_one(step).rename({"model": "fold"})
         want = decide(ranking_keys(eng, queries, SWITCHHIT), runs_frame([run]), SWITCHHIT)["correct"].to_numpy()
         got = SwitchHitFamily().transfer(one, two, Candidate("switchhit:a>b>c", "switchhit", 3, tuple(run)))
+        np.testing.assert_array_equal(got, want)
+        # calibrated selection fitted on all of one, deciding the copy = the whole-dataset calibrators on one
+        from vpr_analytics.analytics import selection
+        from vpr_analytics.analytics.recommend_families import SelectionFamily
+        from vpr_analytics.settings import SelectSettings
+
+        prob = selection.probabilities(eng, "one", ["a", "b", "d"], SelectSettings(folds=4))
+        got = SelectionFamily().transfer(one, two, Candidate("select:a+b+d", "selection", 3, ("a", "b", "d")))
+        from vpr_analytics.analytics.calibration import estimator_values, isotonic_calibrated
+
+        whole, _ = whole_split(one.query_ids)
+        values = estimator_values(eng, "one", ["a", "b", "d"], SelectSettings().estimator)
+        p = isotonic_calibrated(values, whole, whole).sort("technique", "query_id")["p"].to_numpy().reshape(3, -1)
+        want = prob.correct[[0, 1, 2]][p.argmax(axis=0), np.arange(p.shape[1])]
         np.testing.assert_array_equal(got, want)
         # best single: the best technique of one, its outcomes on two
         correct, _ = _outcomes(eng, "two")
@@ -268,6 +302,6 @@ def test_real_spedtest_and_corridor(real_lake):
             np.testing.assert_array_equal(rec.best_single.correct, _independent_best_single(correct, ids, 4))
             n = len(correct)
             pairs, triples = n * (n - 1) // 2, n * (n - 1) * (n - 2) // 6
-            # 10 singles, 165 fusions, 5 votes, 360 SwitchHit runs, SwitchFuse, MPF
-            assert len(rec.candidates) == n + pairs + triples + 5 + 3 * triples + 2 == 542
+            # 10 singles, 165 fusions, 5 votes, 165 selections, 360 SwitchHit runs, SwitchFuse, MPF
+            assert len(rec.candidates) == n + 2 * (pairs + triples) + 5 + 3 * triples + 2 == 707
             assert rec.recommended.n_correct == sum(f.held_out_n_correct for f in rec.recommended.folds)

@@ -15,7 +15,8 @@ decides every query under every fit of the plan (analytics/recommend.py), reusin
   sql/fusion/fused_matches.sql) in well under a second; tests/test_recommend.py checks that
   both give the same matches.
 
-`FAMILIES` is the registry: a new family (e.g. calibrated selection) is one more entry.
+`FAMILIES` is the registry: a new family is one more entry (calibrated selection, from
+analytics/calibration.py, was added so).
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
-from ..settings.analyses import MpfSettings, RecommendSettings, SwitchHitSettings, VoteSettings
+from ..settings.analyses import MpfSettings, RecommendSettings, SelectSettings, SwitchHitSettings, VoteSettings
 from . import catalog, fusion
+from .calibration import calibrated, estimator_values, isotonic_calibrated
 from .evidence import add_evidence_steps
 from .metrics import alone_outcomes
 from .recommend import Candidate, Family, Plan, Recommendation, evaluate_nested, evaluate_transfer, make_plan
@@ -42,6 +44,8 @@ SCALE = float(2**40)  # the floor of D^ before summing (sql/fusion/fused_matches
 SWITCHHIT = SwitchHitSettings()  # docs/methods.md §3-4 defaults; the folds come from the plan
 FUSION_SIZES = (2, 3)
 SWITCHHIT_SIZE = 3
+SELECT = SelectSettings()  # docs/methods.md §12 defaults (argmax, isotonic); the folds come from the plan
+SELECT_SIZES = (2, 3)
 
 
 @dataclass
@@ -133,20 +137,25 @@ class DatasetData:
         return gt[np.arange(match.size), match]
 
     # --- SwitchHit evidence ----------------------------------------------------------------------
+    def model_frames(self) -> tuple[pl.DataFrame, pl.DataFrame, int]:
+        """(training, test) (model, query_id) frames of every model of every fit (Plan.models), the
+        model id fit * width + j, and the width."""
+        width = self.plan.n_folds + 1
+        models = self.plan.models()
+
+        def frame(masks: list[tuple[int, np.ndarray]]) -> pl.DataFrame:
+            return pl.DataFrame({
+                "model": np.concatenate([np.full(int(m.sum()), i, np.int32) for i, m in masks]),
+                "query_id": np.concatenate([self.query_ids[m] for _, m in masks]).astype(np.int32)})
+        return (frame([(fit * width + j, tr) for fit, j, tr, _ in models]),
+                frame([(fit * width + j, te) for fit, j, _, te in models]), width)
+
     def prepared(self) -> list[Prepared]:
         """Per fit, the SwitchHit evidence of every technique and query (analytics/switchhit.Prepared):
         every model of every fit in one evidence pipeline, then each fit's ranking keys."""
         def make() -> list[Prepared]:
             plan = self.plan
-            models = plan.models()
-            width = plan.n_folds + 1
-
-            def frame(masks: list[tuple[int, np.ndarray]]) -> pl.DataFrame:
-                return pl.DataFrame({
-                    "model": np.concatenate([np.full(int(m.sum()), i, np.int32) for i, m in masks]),
-                    "query_id": np.concatenate([self.query_ids[m] for _, m in masks]).astype(np.int32)})
-            training = frame([(fit * width + j, tr) for fit, j, tr, _ in models])
-            test = frame([(fit * width + j, te) for fit, j, _, te in models])
+            training, test, width = self.model_frames()
             with self.engine.pipeline("recommend_evidence") as p:
                 _, query_step = add_evidence_steps(p, self.dataset, self.techniques, SWITCHHIT.evidence_config(),
                                                    training, test)
@@ -384,9 +393,69 @@ class MpfFamily:
         return target.fuse_fixed(target.index([train.techniques[i] for i in order]))
 
 
+def _argmax_correct(p: np.ndarray, correct: np.ndarray, subsets: np.ndarray) -> np.ndarray:
+    """S x Q: the selection over each subset (S x k technique indices, input order) answering with
+    the member of highest p (ties: input order, argmax's first maximum), correct or not."""
+    chosen = np.take_along_axis(subsets[:, :, None], p[subsets].argmax(axis=1)[:, None, :], axis=1)[:, 0]
+    return correct[chosen, np.arange(p.shape[1])[None, :]]
+
+
+class SelectionFamily:
+    """Calibrated selection (docs/methods.md §12: argmax, the default estimator, isotonic calibration)
+    over every subset of 2 or 3 techniques (cost = its size). Each technique's calibrator is fitted
+    once per model of the plan (analytics/calibration.py), on that model's training queries only,
+    and shared by every subset."""
+
+    name = "selection"
+
+    def candidates(self, data: DatasetData) -> list[Candidate]:
+        if SELECT.estimator == "auto" or SELECT.mode != "argmax":
+            raise VprError("the recommendation's selection family uses argmax with one estimator")
+        return [Candidate("select:" + "+".join(s), self.name, len(s), s)
+                for k in SELECT_SIZES for s in itertools.combinations(data.techniques, k)]
+
+    def _p(self, data: DatasetData) -> list[np.ndarray]:
+        def make() -> list[np.ndarray]:
+            training, test, width = data.model_frames()
+            rows = calibrated(data.engine, data.dataset, data.techniques, SELECT.evidence_settings(SELECT.estimator),
+                              training, test).with_columns((pl.col("model") // width).alias("fit"))
+            return [rows.filter(pl.col("fit") == f).sort("technique", "query_id")["p"].to_numpy()
+                    .reshape(len(data.techniques), data.query_ids.size) for f in range(data.plan.n_fits)]
+        return data.cached("selection_p", make)  # type: ignore[return-value]
+
+    def decide(self, data: DatasetData, candidates: list[Candidate]) -> np.ndarray:
+        subsets = [np.array([data.index(c.techniques) for c in candidates if c.cost == k], dtype=np.int64)
+                   for k in SELECT_SIZES]
+        out = np.zeros((len(candidates), data.plan.n_fits, data.query_ids.size), dtype=bool)
+        where = {c.name: i for i, c in enumerate(candidates)}
+        for f, p in enumerate(self._p(data)):
+            for k, idx in zip(SELECT_SIZES, subsets, strict=True):
+                if idx.size:
+                    rows = [where[c.name] for c in candidates if c.cost == k]
+                    out[rows, f] = _argmax_correct(p, data.correct(), idx)
+        return out
+
+    def transfer(self, train: DatasetData, target: DatasetData, candidate: Candidate) -> np.ndarray:
+        evidence = SELECT.evidence_settings(SELECT.estimator)
+        if evidence.calibration != "isotonic":
+            raise VprError("the selection family transfers isotonic calibrators only")
+        techs = list(candidate.techniques)
+        shift = int(train.query_ids.max()) + 1
+        values = [estimator_values(ds.engine, ds.dataset, techs, evidence.evidence) for ds in (train, target)]
+        values[1] = values[1].with_columns((pl.col("query_id") + shift).cast(values[0]["query_id"].dtype))
+        training = pl.DataFrame({"model": np.zeros(train.query_ids.size, np.int32),
+                                 "query_id": train.query_ids.astype(np.int32)})
+        test = pl.DataFrame({"model": np.zeros(target.query_ids.size, np.int32),
+                             "query_id": (target.query_ids + shift).astype(np.int32)})
+        rows = isotonic_calibrated(pl.concat(values, how="vertical_relaxed"), training, test)
+        p = rows.sort("technique", "query_id")["p"].to_numpy().reshape(len(techs), target.query_ids.size)
+        correct = target.correct()[target.index(sorted(techs))]
+        return _argmax_correct(p, correct, np.arange(len(techs))[None, :])[0]
+
+
 FAMILIES: dict[str, Callable[[], object]] = {
-    "single": SingleFamily, "fusion": FusionFamily, "voting": VotingFamily, "switchhit": SwitchHitFamily,
-    "switchfuse": SwitchFuseFamily, "mpf": MpfFamily,
+    "single": SingleFamily, "fusion": FusionFamily, "voting": VotingFamily, "selection": SelectionFamily,
+    "switchhit": SwitchHitFamily, "switchfuse": SwitchFuseFamily, "mpf": MpfFamily,
 }
 """The registry: family name -> a constructor of the family (analytics/recommend.Family)."""
 

@@ -37,7 +37,7 @@ def recommend_command(ctx: Context, dataset: str, train_dataset: str | None, set
     """Which system to deploy: the best candidate ensemble under a cost budget, its accuracy estimated by nested cross-validation against the best single technique.
 
     Candidates: each technique, fusion of every 2- and 3-subset, the five voting schemes over
-    all techniques, SwitchHit over every 3-subset with each member as primary, SwitchFuse (the
+    all techniques, calibrated selection (argmax) over every 2- and 3-subset, SwitchHit over every 3-subset with each member as primary, SwitchFuse (the
     units file) and MPF. Per outer fold the candidate with the most correct training queries
     (ties: lower cost, then name) decides the held-out fold; trained candidates are fitted on
     the training queries only. Reported: per fold the pick, the pooled held-out accuracy of the

@@ -167,7 +167,7 @@ class OracleSettings(Settings):
                           choices=ORACLE_METHODS)
 
 
-RECOMMEND_FAMILIES = ("single", "fusion", "voting", "switchhit", "switchfuse", "mpf")
+RECOMMEND_FAMILIES = ("single", "fusion", "voting", "selection", "switchhit", "switchfuse", "mpf")
 
 
 @dataclass(frozen=True)
@@ -175,7 +175,7 @@ class RecommendSettings(FoldSettings):
     """`vpr recommend` (docs/methods.md §14): the outer folds (--folds, --fold-order, --seed; each
     trained candidate's inner cross-validation uses the same scheme inside the outer training
     queries), the budget and the candidate families. Every candidate runs with its own
-    analysis's defaults (SwitchHit, MPF, voting: docs/methods.md §4-6)."""
+    analysis's defaults (SwitchHit, MPF, voting, calibrated selection: docs/methods.md §4-6, §12)."""
 
     max_cost: float | None = setting(None, "Drop candidates that may run more than C techniques per query "
                                            "(default: no limit).", kind=float, low=1, metavar="C")
