@@ -30,7 +30,13 @@ import polars as pl
 
 from ..engine import Engine
 from ..errors import VprError
-from ..settings.analyses import MpfSettings, RecommendSettings, SelectSettings, SwitchHitSettings, VoteSettings
+from ..settings.analyses import (
+    MpfSettings,
+    RecommendSettings,
+    SelectSettings,
+    SwitchHitSettings,
+    VoteSettings,
+)
 from . import catalog, fusion
 from .calibration import calibrated, estimator_values, isotonic_calibrated
 from .evidence import add_evidence_steps
