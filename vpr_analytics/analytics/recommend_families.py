@@ -370,7 +370,9 @@ class MpfFamily:
     name = "mpf"
 
     def candidates(self, data: DatasetData) -> list[Candidate]:
-        size = min(MpfSettings.mpf_size, len(data.techniques))
+        size = MpfSettings.mpf_size
+        if len(data.techniques) <= size:  # it would fuse every technique: the fixed fusion of all, or one technique
+            return []
         return [Candidate("mpf", self.name, size, tuple(data.techniques))]
 
     def decide(self, data: DatasetData, candidates: list[Candidate]) -> np.ndarray:

@@ -70,7 +70,7 @@ def recommend_command(ctx: Context, dataset: str, train_dataset: str | None, set
     click.echo(f"  honest accuracy ({honest}): {r['held_out_accuracy']:.4f} "
                f"[{r['held_out_accuracy_low']:.4f}, {r['held_out_accuracy_high']:.4f}] "
                f"({r['held_out_n_correct']}/{rec.n_queries})")
-    click.echo(f"  best single ({b['final_pick']}): {b['held_out_accuracy']:.4f} "
+    click.echo(f"  best-single procedure (final pick {b['final_pick']}): {b['held_out_accuracy']:.4f} "
                f"[{b['held_out_accuracy_low']:.4f}, {b['held_out_accuracy_high']:.4f}] "
                f"({b['held_out_n_correct']}/{rec.n_queries})")
     click.echo(f"  McNemar: N_sf {m['n_first_only']}, N_fs {m['n_second_only']}, Z {m['z']:.2f}, "
