@@ -298,7 +298,7 @@ def test_real_findings_state_the_same_verdicts(analysed, dataset):
     with Engine(analysed.root) as eng:
         sections = build_sections(ReportData(eng, analysed, [dataset]))
     assert sections[0].id == "findings"
-    text = next(i for i in sections[0].items if isinstance(i, TextItem))
+    text = next(i for i in sections[0].items if isinstance(i, TextItem) and i.name == "findings-summary")
     lines = {line.attrs.get("family"): line for line in text.lines if "family" in line.attrs}
     assert lines["technique"].attrs["system"] == reference
     n_best = want[("technique", reference, reference)]["n_correct"]

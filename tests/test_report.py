@@ -130,7 +130,8 @@ def test_report_of_everything(analysed: Lake, tmp_path: Path) -> None:
     out = tmp_path / "r.html"
     with Engine(analysed.root) as engine:
         result = write_report(engine, analysed, ["alpha", "beta"], out)
-    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "switchfuse", "voting"]
+    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "confidence", "switchfuse",
+                               "voting"]
     text = out.read_text()
     assert text.index("<section id='findings'") < text.index("<section id='techniques'")
     specs = json.loads(text.split("<script type='application/json' id='vega-specs'>")[1].split("</script>")[0])
@@ -366,7 +367,8 @@ def test_findings_lead_the_report(analysed: Lake) -> None:
     text = sections[0].items[0]
     assert isinstance(text, TextItem)
     assert text.lines[0].attrs == {"family": "technique", "system": board["reference"][0], "verdict": "reference"}
-    assert {line.attrs.get("family") for line in text.lines[1:-1]} == {"switchhit", "switchfuse", "fusion", "voting"}
+    assert {line.attrs.get("family") for line in text.lines[1:-1]} == {"switchhit", "switchfuse", "fusion", "voting",
+                                                                     "selection"}
     spec = check_spec(sections[0].items[1].chart)  # type: ignore[union-attr]
     rows = max(spec["datasets"].values(), key=len)  # the systems (the other data: the reference's rule)
     assert len(rows) == board.height and sum(r["is_reference"] for r in rows) == 1

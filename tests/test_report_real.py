@@ -53,7 +53,8 @@ def test_real_report_has_every_section_and_stays_small(real_analysed: Lake, tmp_
     out = tmp_path / "report.html"
     with Engine(real_analysed.root) as engine:
         result = write_report(engine, real_analysed, DATASETS, out)
-    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "switchfuse", "voting"]
+    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "confidence", "switchfuse",
+                               "voting"]
     # 2 intervals + 2 PR + 2 tolerance sweeps (both GTs are "same index +- n": Corridor +-2, SPEDTEST +-0)
     # + 2 heat maps + bars + radar + 2 oracle + 2 x 4 SwitchHit + 2 x 3 SwitchFuse + radar + 2 x 2 voting
     assert result.n_charts == 2 + 2 + 2 + 2 + 1 + 1 + 2 + 8 + 6 + 1 + 4
@@ -91,8 +92,9 @@ def test_pipeline_on_a_vprbench_tree(tmp_path: Path) -> None:
     assert "pipeline: vote done" in r.output and "pipeline: switchfuse done" in r.output
     names = json.loads(text.split("id='vega-specs'>")[1].split("</script>")[0]).keys()
     # intervals, PR, tolerance sweep (Corridor's GT is exactly +-2 frames), heat map, oracle, 4 SwitchHit,
-    # 3 SwitchFuse, voting radar, McNemar, PR (no bars: one dataset)
-    assert len(names) == 15
+    # 3 SwitchFuse, voting radar, McNemar, PR (no bars: one dataset), the recommendation's per-fold chart,
+    # and the confidence section's
+    assert len(names) == 18
     assert "R@1 against tolerance on corridor" in text
     assert "pipeline: fuse done" in r.output
     summary = pl.read_parquet(next((lake / "switchhit_runs").rglob("*.parquet")))

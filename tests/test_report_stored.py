@@ -78,8 +78,8 @@ def test_the_report_calls_no_analysis(analysed: Path, tmp_path: Path, monkeypatc
     monkeypatch.setattr(Engine, "register", no_view)
     with Engine(analysed) as engine:
         result = write_report(engine, Lake(analysed), list(DATASETS), tmp_path / "r.html")
-    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "switchfuse",
-                               "voting"]
+    assert result.sections == ["findings", "techniques", "protocol", "complementarity", "switchhit", "confidence",
+                               "switchfuse", "voting"]
     assert result.notes == []
     text = (tmp_path / "r.html").read_text()
     assert "Bounds of C_BA over alpha, beta" in text and "McNemar Z between voting schemes" in text

@@ -8,7 +8,7 @@ import sys
 import click
 
 from ..analytics.recommend import to_dict
-from ..runs.recommend import fold_rows, run_recommend
+from ..runs.recommend import fold_rows, run_recommend, summary_row
 from ..settings import RecommendSettings
 from .common import Context, _json_value, emit, format_option, note, pass_ctx, require_dataset
 from .options import dataset_option, option, save_option, settings_options
@@ -44,7 +44,7 @@ def recommend_command(ctx: Context, dataset: str, train_dataset: str | None, set
     procedure and of best-single (Wilson 95 %), McNemar between them, the final pick fitted on
     every query with its in-sample accuracy, and the optimism (in-sample minus honest).
     --format json gives every figure under a named field (README "vpr recommend"); csv the
-    per-fold rows. See docs/methods.md §14.
+    per-fold rows (with --train-dataset, the summary row of the table recommendations). See docs/methods.md §14.
 
     Example: vpr recommend -d spedtest --max-cost 3
     """
@@ -58,8 +58,8 @@ def recommend_command(ctx: Context, dataset: str, train_dataset: str | None, set
         sys.stdout.write(json.dumps(_clean(doc), indent=2) + "\n")
         return
     rows = fold_rows(rec).drop("dataset", "train_dataset", "created_at")
-    if fmt == "csv":
-        emit(rows, fmt)
+    if fmt == "csv":  # the per-fold rows; a transfer has no folds: its one summary row
+        emit(summary_row(rec).drop("created_at") if rec.transfer else rows, fmt)
         return
     r, b, m, f = doc["recommended"], doc["best_single"], doc["mcnemar"], doc["final_pick"]
     where = f"{ds}" if not rec.transfer else f"{ds}, selected and fitted on {rec.train_dataset}"
