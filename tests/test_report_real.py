@@ -57,7 +57,8 @@ def test_real_report_has_every_section_and_stays_small(real_analysed: Lake, tmp_
                                "voting"]
     # 2 intervals + 2 PR + 2 tolerance sweeps (both GTs are "same index +- n": Corridor +-2, SPEDTEST +-0)
     # + 2 heat maps + bars + radar + 2 oracle + 2 x 4 SwitchHit + 2 x 3 SwitchFuse + radar + 2 x 2 voting
-    assert result.n_charts == 2 + 2 + 2 + 2 + 1 + 1 + 2 + 8 + 6 + 1 + 4
+    # + 2 recommendation per-fold charts + 2 x 2 confidence
+    assert result.n_charts == 2 + 2 + 2 + 2 + 1 + 1 + 2 + 8 + 6 + 1 + 4 + 2 + 4
     assert result.n_bytes < 3_000_000
 
 

@@ -270,21 +270,29 @@ def _runs_correct(prepared: Prepared, runs: list[list[str]]) -> np.ndarray:
     return rows["correct"].to_numpy().astype(bool).reshape(len(runs), prepared.query_ids.size)
 
 
-def _transfer_prepared(train: DatasetData, target: DatasetData, techniques: list[str]) -> Prepared:
-    """SwitchHit evidence trained on every query of `train`, deciding every query of `target`: both
-    datasets' evidence values in one pipeline, the target's query ids shifted past the training ones."""
-    config = SWITCHHIT.evidence_config()
+def _transfer_split(train: DatasetData, target: DatasetData,
+                    values: list[pl.DataFrame]) -> tuple[pl.DataFrame, pl.DataFrame, pl.DataFrame, int]:
+    """One model trained on every query of `train` and deciding every query of `target`: the two
+    datasets' per-query rows `values` in one frame, the target's query ids shifted past the
+    training ones, with the (model, query_id) training and test frames and the shift."""
     shift = int(train.query_ids.max()) + 1
-    values = [train.engine.sql("evidence/values", dataset=ds.dataset, techniques=techniques,
-                               evidence=config.evidence) for ds in (train, target)]
-    values[1] = values[1].with_columns((pl.col("query_id") + shift).cast(values[0]["query_id"].dtype))
+    moved = values[1].with_columns((pl.col("query_id") + shift).cast(values[0]["query_id"].dtype))
     training = pl.DataFrame({"model": np.zeros(train.query_ids.size, np.int32),
                              "query_id": train.query_ids.astype(np.int32)})
     test = pl.DataFrame({"model": np.zeros(target.query_ids.size, np.int32),
                          "query_id": (target.query_ids + shift).astype(np.int32)})
+    return pl.concat([values[0], moved], how="vertical_relaxed"), training, test, shift
+
+
+def _transfer_prepared(train: DatasetData, target: DatasetData, techniques: list[str]) -> Prepared:
+    """SwitchHit evidence trained on every query of `train`, deciding every query of `target`: both
+    datasets' evidence values in one pipeline, the target's query ids shifted past the training ones."""
+    config = SWITCHHIT.evidence_config()
+    values, training, test, shift = _transfer_split(train, target, [
+        train.engine.sql("evidence/values", dataset=ds.dataset, techniques=techniques, evidence=config.evidence)
+        for ds in (train, target)])
     with train.engine.pipeline("recommend_transfer") as p:
-        _, query_step = add_evidence_steps(p, train.dataset, techniques, config, training, test,
-                                           values=pl.concat(values, how="vertical_relaxed"))
+        _, query_step = add_evidence_steps(p, train.dataset, techniques, config, training, test, values=values)
         queries = p.fetch_one(query_step)
     queries = queries.rename({"model": "fold"}).with_columns((pl.col("query_id") - shift).cast(pl.Int32))
     return ranking_keys(train.engine, queries, SWITCHHIT)
@@ -448,14 +456,9 @@ class SelectionFamily:
         if evidence.calibration != "isotonic":
             raise VprError("the selection family transfers isotonic calibrators only")
         techs = list(candidate.techniques)
-        shift = int(train.query_ids.max()) + 1
-        values = [estimator_values(ds.engine, ds.dataset, techs, evidence.evidence) for ds in (train, target)]
-        values[1] = values[1].with_columns((pl.col("query_id") + shift).cast(values[0]["query_id"].dtype))
-        training = pl.DataFrame({"model": np.zeros(train.query_ids.size, np.int32),
-                                 "query_id": train.query_ids.astype(np.int32)})
-        test = pl.DataFrame({"model": np.zeros(target.query_ids.size, np.int32),
-                             "query_id": (target.query_ids + shift).astype(np.int32)})
-        rows = isotonic_calibrated(pl.concat(values, how="vertical_relaxed"), training, test)
+        values, training, test, _ = _transfer_split(
+            train, target, [estimator_values(ds.engine, ds.dataset, techs, evidence.evidence) for ds in (train, target)])
+        rows = isotonic_calibrated(values, training, test)
         p = rows.sort("technique", "query_id")["p"].to_numpy().reshape(len(techs), target.query_ids.size)
         correct = target.correct()[target.index(sorted(techs))]
         return _argmax_correct(p, correct, np.arange(len(techs))[None, :])[0]
