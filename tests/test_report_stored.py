@@ -179,7 +179,7 @@ def test_the_pipeline_stores_what_the_commands_store(tmp_path: Path) -> None:
                 ["fuse", "-d", "alpha", "-t", every], ["vote", "-d", "alpha", "-t", every, "--scheme", "all"],
                 ["confidence", "-d", "alpha"],
                 *[["select", "-d", "alpha", "-t", ",".join(THESIS_COMBINATION), "--mode", m] for m in SELECT_MODES],
-                ["leaderboard", "-d", "alpha"]]
+                ["recommend", "-d", "alpha"], ["leaderboard", "-d", "alpha"]]
     for argv in commands:
         code, _, err = _vpr(by_hand, *argv)
         assert code == 0, (argv, err)

@@ -16,6 +16,7 @@ from .analyses import (
     MetricsSettings,
     MpfSettings,
     OracleSettings,
+    RecommendSettings,
     SelectSettings,
     SeqMatchSettings,
     SwitchFuseSettings,
@@ -27,13 +28,13 @@ from .ingest import GtRequest, ScoresSettings, StorageSettings, TutorialSettings
 
 ALL: tuple[type[Settings], ...] = (
     FoldSettings, EvidenceSettings, EvidenceTableSettings, SwitchHitSettings, MpfSettings, SwitchFuseSettings,
-    VoteSettings, MetricsSettings, OracleSettings, GtRequest, ScoresSettings, StorageSettings, TutorialSettings,
-    VmeSettings, CalibrationSettings, ConfidenceSettings, SelectSettings, SeqMatchSettings,
+    VoteSettings, MetricsSettings, OracleSettings, RecommendSettings, GtRequest, ScoresSettings, StorageSettings,
+    TutorialSettings, VmeSettings, CalibrationSettings, ConfidenceSettings, SelectSettings, SeqMatchSettings,
 )
 
 __all__ = [
     "ALL", "CalibrationSettings", "ConfidenceSettings", "EvidenceSettings", "EvidenceTableSettings", "FoldSettings",
-    "GtRequest", "MetricsSettings", "MpfSettings", "OracleSettings", "ScoresSettings", "SelectSettings",
-    "SeqMatchSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
+    "GtRequest", "MetricsSettings", "MpfSettings", "OracleSettings", "RecommendSettings", "ScoresSettings",
+    "SelectSettings", "SeqMatchSettings", "Settings", "Spec", "StorageSettings", "SwitchFuseSettings",
     "SwitchHitSettings", "TutorialSettings", "VmeSettings", "VoteSettings",
 ]

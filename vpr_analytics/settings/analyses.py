@@ -6,7 +6,7 @@ cross-validation: SwitchHit, SwitchFuse, MPF, voting's weighted and adaptive sch
 the evidence table), `EvidenceSettings` (docs/methods.md §3), `SwitchHitSettings`
 (§4, holds both), `SwitchFuseSettings` (§5: SwitchHit's settings, MPF's and the units),
 `VoteSettings` (§6), `MetricsSettings` (§1), `OracleSettings` (§2), `CalibrationSettings`,
-`ConfidenceSettings` and `SelectSettings` (§12), `SeqMatchSettings` (§13).
+`ConfidenceSettings` and `SelectSettings` (§12), `SeqMatchSettings` (§13), `RecommendSettings` (§14).
 """
 
 from __future__ import annotations
@@ -230,3 +230,20 @@ class SeqMatchSettings(Settings):
             if v <= 0:
                 raise VprError(f"--velocities: {v:g} is not > 0 (refs advanced per query frame)")
         return values
+
+
+RECOMMEND_FAMILIES = ("single", "fusion", "voting", "selection", "switchhit", "switchfuse", "mpf")
+
+
+@dataclass(frozen=True)
+class RecommendSettings(FoldSettings):
+    """`vpr recommend` (docs/methods.md §14): the outer folds (--folds, --fold-order, --seed; each
+    trained candidate's inner cross-validation uses the same scheme inside the outer training
+    queries), the budget and the candidate families. Every candidate runs with its own
+    analysis's defaults (SwitchHit, MPF, voting, calibrated selection: docs/methods.md §4-6, §12)."""
+
+    max_cost: float | None = setting(None, "Drop candidates that may run more than C techniques per query "
+                                           "(default: no limit).", kind=float, low=1, metavar="C")
+    families: str = setting("all", "Candidate families, comma-separated: all, or some of "
+                                   f"{', '.join(RECOMMEND_FAMILIES)} (single is always included: the baseline).")
+    units: Path | None = like(SwitchFuseSettings, "units")
