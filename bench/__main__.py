@@ -12,7 +12,16 @@ import sys
 import time
 import traceback
 
-from . import cases_analytics, cases_cli, cases_core, cases_lake, cases_recommend, cases_scale, cases_sequence, cases_voting
+from . import (
+    cases_analytics,
+    cases_cli,
+    cases_core,
+    cases_lake,
+    cases_recommend,
+    cases_scale,
+    cases_sequence,
+    cases_voting,
+)
 from .data import cleanup
 from .harness import QUICK, machine, print_rows, verdict, write_results
 
