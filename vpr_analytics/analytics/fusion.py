@@ -72,6 +72,21 @@ def _checked_selection(engine: Engine, dataset: str, selection: pl.DataFrame) ->
     return sel.sort("system", "query_id", "technique")
 
 
+def _coded(selection: pl.DataFrame) -> tuple[pl.DataFrame, list[str]]:
+    """The checked selection with each system name replaced by its index in the sorted names
+    (Int32), and those names: the fusion groups its millions of rows by (system, query, ref),
+    which DuckDB does much faster over integers than over strings. The order is kept."""
+    names = sorted(set(selection["system"].to_list()))
+    code = pl.col("system").replace_strict(names, list(range(len(names))), return_dtype=pl.Int32)
+    return selection.with_columns(code), names
+
+
+def _decoded(frame: pl.DataFrame, names: list[str]) -> pl.DataFrame:
+    """A step's result with the system indices of `_coded` back as names."""
+    return frame.with_columns(pl.col("system").replace_strict(list(range(len(names))), names,
+                                                              return_dtype=pl.String))
+
+
 def check_eps(eps: float) -> float:
     if not 0 < eps < 0.5:
         raise VprError(f"eps must be in (0, 0.5), got {eps}")
@@ -97,21 +112,23 @@ def fuse_systems(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps: 
     """Fuse, for each system and query, the techniques `selection` (system, query_id, technique)
     names; one row per system and query (see `fuse_selection`), sorted by system, query_id."""
     check_eps(eps)
+    coded, names = _coded(_checked_selection(engine, dataset, selection))
     with engine.pipeline("fusion") as p:
-        p.frame("fusion_selection", _checked_selection(engine, dataset, selection))
-        return p.fetch_one(add_fusion_steps(p, dataset, eps=eps))
+        p.frame("fusion_selection", coded)
+        return _decoded(p.fetch_one(add_fusion_steps(p, dataset, eps=eps)), names)
 
 
 def fuse_and_rescue(engine: Engine, dataset: str, selection: pl.DataFrame, *,
                     eps: float = EPS) -> tuple[pl.DataFrame, pl.DataFrame]:
     """`fuse_systems` and the rescue analysis of every system of `selection` (see `rescue`), one pipeline."""
     check_eps(eps)
+    coded, names = _coded(_checked_selection(engine, dataset, selection))
     with engine.pipeline("fusion") as p:
-        p.frame("fusion_selection", _checked_selection(engine, dataset, selection))
+        p.frame("fusion_selection", coded)
         fused = add_fusion_steps(p, dataset, eps=eps)
         p.step("rescue", "fusion/rescue", dataset=dataset, inputs={"fusion_result": fused})
         out = p.fetch(fused, "rescue")
-    return out[0], out[1]
+    return _decoded(out[0], names), _decoded(out[1], names)
 
 
 def fuse_selection(engine: Engine, dataset: str, selection: pl.DataFrame, *, eps: float = EPS) -> pl.DataFrame:
