@@ -145,3 +145,15 @@ def test_cli_debug_runs_pipelines_step_by_step(lake, caplog, monkeypatch):
     assert result.exit_code == 0, result.output
     assert any("step pair_contingency (complementarity/pair_contingency): 6 rows" in r.getMessage()
                for r in caplog.records)
+
+
+def test_a_fresh_prefix_is_not_reused_by_a_second_round_of_named_steps(lake):
+    """Instant runoff names its steps `<fresh>_standing_0`, ...: running it twice on one profile
+    must not collide (the second run gets `irv_2_...`)."""
+    with Engine(lake.root) as eng, eng.pipeline("fresh") as p:
+        first = p.fresh("irv")
+        p.frame(f"{first}_standing_0", pl.DataFrame({"n": [1]}))
+        second = p.fresh("irv")
+        p.frame(f"{second}_standing_0", pl.DataFrame({"n": [2]}))
+        assert (first, second) == ("irv", "irv_2")
+        assert p.fresh("other") == "other"

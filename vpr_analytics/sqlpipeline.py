@@ -115,9 +115,11 @@ class Pipeline:
         return name in self._steps
 
     def fresh(self, prefix: str) -> str:
-        """An unused step name: `prefix`, else `prefix_2`, `prefix_3`, ... (a step added again)."""
+        """An unused step name and name prefix: `prefix`, else `prefix_2`, `prefix_3`, ... (a step
+        added again; a name counts as used when a step has it or starts with it and `_`, since
+        callers build their steps' names from it, as instant runoff does per round)."""
         name, n = prefix, 1
-        while name in self._steps:
+        while name in self._steps or any(step.startswith(f"{name}_") for step in self._steps):
             n += 1
             name = f"{prefix}_{n}"
         return name
