@@ -23,6 +23,7 @@ from vpr_analytics import sqlfiles
 from vpr_analytics.analytics import (
     catalog,
     complementarity,
+    confidence,
     fusion,
     leaderboard,
     metrics,
@@ -37,6 +38,7 @@ from vpr_analytics.analytics.evidence import EvidenceConfig, evidence_table
 from vpr_analytics.analytics.folds import fold_frame
 from vpr_analytics.cli.main import cli
 from vpr_analytics.engine_spark import SparkEngine
+from vpr_analytics.settings import ConfidenceSettings
 
 pytestmark = pytest.mark.spark
 
@@ -212,6 +214,13 @@ def analytics(engine, dataset: str, techniques: list[str], datasets: list[str]) 
     # the derived views (system_runs, system_outcomes)
     out["vote_significance"] = voting.vote_significance(engine, decisions, dataset, techniques, config)
     out["leaderboard"] = leaderboard.leaderboard(engine, dataset)
+    # the four estimators' quality (AUC-PR, AUROC) and, after calibration on 2 folds, ECE, Brier
+    # and the reliability bins (docs/methods.md §12), both calibrators
+    for calibration in ("isotonic", "bins"):
+        quality = confidence.confidence_table(engine, dataset, techniques,
+                                              ConfidenceSettings(folds=2, calibration=calibration))
+        out[f"confidence_{calibration}"] = quality.table
+        out[f"confidence_{calibration}_reliability"] = quality.reliability
     # sequence matching (docs/methods.md §13) of the first technique, every normalisation, edges and
     # velocities other than 1 (the source is made directly: these small GTs are not frame-aligned)
     for how, length, velocities in (("minmax", 5, [1.0]), ("zscore", 3, [0.5, 1.0, 2.0]), ("none", 7, [0.8, 1.25])):

@@ -6,7 +6,7 @@
 -- param: bins  the number of equal-width bins B (>= 1)
 -- input: calibrated_outcomes (system, correct, p)  one row per system and query, p in [0, 1]
 WITH binned AS (
-    SELECT system, p, CASE WHEN correct THEN 1.0 ELSE 0.0 END AS hit,
+    SELECT system, p, CAST(CASE WHEN correct THEN 1 ELSE 0 END AS DOUBLE) AS hit,
            CAST(CASE WHEN floor(p * $bins) >= $bins THEN $bins - 1 ELSE floor(p * $bins) END AS INTEGER) AS bin
     FROM calibrated_outcomes
 )
