@@ -81,8 +81,16 @@ def format_option(f: Any) -> Any:
 
 
 def require_datasets(ctx: Context, names: tuple[str, ...] | list[str]) -> list[str]:
-    """The slugs of `names` (each may be comma-separated), each checked, duplicates dropped."""
-    wanted = [p for n in names for p in ([q.strip() for q in str(n).split(",") if q.strip()] or [str(n)])]
+    """The slugs of `names` (each may be comma-separated), each checked, duplicates dropped. A
+    name the lake holds whole is taken whole, comma or not (names are slugged at ingest)."""
+    known = ctx.lake.partition_values("datasets", "dataset")
+
+    def parts(n: str) -> list[str]:
+        if slugify(n, "dataset") in known:
+            return [n]
+        return [q.strip() for q in n.split(",") if q.strip()] or [n]
+
+    wanted = [p for n in names for p in parts(str(n))]
     return list(dict.fromkeys(require_dataset(ctx, n) for n in wanted))  # an empty name: require_dataset says why
 
 
